@@ -1,0 +1,77 @@
+"""``python -m lrcr_ros <command>``: one entry point; each command is also a console script of the same name."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Callable
+
+# command -> (module, one-line help); modules expose add_arguments(parser) and run(args) -> int
+COMMANDS: dict[str, tuple[str, str]] = {
+    "predict": ("lrcr_ros.commands.predict", "disparity of one stereo pair (PFM / NPY / KITTI PNG)"),
+    "benchmark": ("lrcr_ros.bench.benchmark", "latency and peak memory of each preset against StereoSGBM"),
+    "evaluate": ("lrcr_ros.eval.evaluate", "the paper's Table 1 (variants x steps) with metrics and figures"),
+    "train": ("lrcr_ros.train.train", "train the cost network or the LRCR (stage 1 / stage 2) from a YAML config"),
+    "demo": ("lrcr_ros.commands.demo", "the sample bag through the live node: report and figures"),
+    "stereo_node": ("lrcr_ros.ros.node", "the ROS 2 stereo node"),
+    "make_bag": ("lrcr_ros.bag.make", "build a rosbag2 from a dataset, image pairs, the sample or the generator"),
+    "bag_eval": ("lrcr_ros.bag.evaluate", "offline evaluation of a bag through the pipeline (no DDS)"),
+    "bag_replay": ("lrcr_ros.bag.replay", "play a bag into a live stereo_node over DDS and evaluate its output"),
+}
+
+
+def _load(command: str):
+    module_name, _ = COMMANDS[command]
+    return importlib.import_module(module_name)
+
+
+def run_command(command: str, argv: list[str] | None = None) -> int:
+    """Parse ``argv`` for one command and run it; bad input becomes one line on stderr and exit code 2."""
+    from .errors import InputError
+
+    module = _load(command)
+    parser = argparse.ArgumentParser(prog=f"lrcr_ros {command}", description=COMMANDS[command][1])
+    module.add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return int(module.run(args) or 0)
+    except InputError as exc:
+        print(f"lrcr_ros {command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"lrcr_ros {command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print("usage: python -m lrcr_ros <command> [options]\n\ncommands:")
+        for name, (_, help_text) in COMMANDS.items():
+            print(f"  {name:<12} {help_text}")
+        print("\n'python -m lrcr_ros <command> --help' lists a command's options.")
+        return 0 if argv else 2
+    if argv[0] not in COMMANDS:
+        print(f"lrcr_ros: unknown command {argv[0]!r}; one of: {', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    return run_command(argv[0], argv[1:])
+
+
+def entry_point(command: str) -> Callable[[], None]:
+    """A console-script ``main`` for one command (``ros2 run lrcr_ros <command>``)."""
+
+    def _main() -> None:
+        sys.exit(run_command(command, sys.argv[1:]))
+
+    return _main
+
+
+predict_main = entry_point("predict")
+benchmark_main = entry_point("benchmark")
+evaluate_main = entry_point("evaluate")
+train_main = entry_point("train")
+demo_main = entry_point("demo")
+stereo_node_main = entry_point("stereo_node")
+make_bag_main = entry_point("make_bag")
+bag_eval_main = entry_point("bag_eval")
+bag_replay_main = entry_point("bag_replay")

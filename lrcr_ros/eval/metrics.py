@@ -1,0 +1,85 @@
+"""Disparity metrics (SPEC section 6). Every function takes an explicit valid mask: state it with every number.
+
+Predictions that are not finite (holes) count as errors of infinite size, so they are bad at every threshold
+and excluded from nothing: score a hole-filled variant separately if one is wanted.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+THRESHOLDS = (1, 2, 3, 5)
+
+
+def _errors(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pred = np.asarray(pred, np.float64)
+    gt = np.asarray(gt, np.float64)
+    if pred.shape != gt.shape or valid.shape != gt.shape:
+        raise ValueError(f"shapes differ: prediction {pred.shape}, ground truth {gt.shape}, mask {valid.shape}")
+    mask = valid & np.isfinite(gt)
+    err = np.abs(pred[mask] - gt[mask])
+    err[~np.isfinite(err)] = np.inf
+    return err, gt[mask]
+
+
+def epe(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> float:
+    """Mean absolute error over valid pixels; holes (non-finite predictions) are left out of the mean."""
+    err, _ = _errors(pred, gt, valid)
+    finite = np.isfinite(err)
+    return float(err[finite].mean()) if finite.any() else float("nan")
+
+
+def bad_pixel_rate(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray, threshold: float) -> float:
+    """Percentage of valid pixels with error > threshold (holes count as bad)."""
+    err, _ = _errors(pred, gt, valid)
+    return float((err > threshold).mean() * 100.0) if err.size else float("nan")
+
+
+def d1_outliers(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> tuple[int, int]:
+    """KITTI D1 counts: (outliers, valid pixels); outlier if error > 3 px and > 5 % of the true disparity."""
+    err, g = _errors(pred, gt, valid)
+    return int(((err > 3.0) & (err > 0.05 * np.abs(g))).sum()), int(err.size)
+
+
+def d1_all(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> float:
+    """KITTI D1 percentage for one frame (pool :func:`d1_outliers` counts for a pixel-weighted set figure)."""
+    bad, n = d1_outliers(pred, gt, valid)
+    return 100.0 * bad / n if n else float("nan")
+
+
+def hole_rate(pred: np.ndarray, valid: np.ndarray) -> float:
+    """Percentage of valid pixels without a finite prediction."""
+    return float((~np.isfinite(pred[valid])).mean() * 100.0) if valid.any() else float("nan")
+
+
+def disparity_metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray, d1: bool = False) -> dict[str, float]:
+    """``{"epe", "bad1", "bad2", "bad3", "bad5", "holes", "pixels"[, "d1"]}`` over the mask."""
+    err, g = _errors(pred, gt, valid)
+    finite = np.isfinite(err)
+    out = {"epe": float(err[finite].mean()) if finite.any() else float("nan")}
+    for t in THRESHOLDS:
+        out[f"bad{t}"] = float((err > t).mean() * 100.0) if err.size else float("nan")
+    out["holes"] = float((~finite).mean() * 100.0) if err.size else float("nan")
+    out["pixels"] = int(err.size)
+    if d1:
+        out["d1"] = float(((err > 3.0) & (err > 0.05 * np.abs(g))).mean() * 100.0) if err.size else float("nan")
+    return out
+
+
+def pooled_metrics(per_frame: list[tuple[np.ndarray, np.ndarray, np.ndarray]], d1: bool = False) -> dict[str, float]:
+    """Pixel-weighted metrics over a set of (pred, gt, valid) frames (KITTI's way of averaging)."""
+    errs, gts = [], []
+    for pred, gt, valid in per_frame:
+        e, g = _errors(pred, gt, valid)
+        errs.append(e)
+        gts.append(g)
+    err = np.concatenate(errs) if errs else np.zeros(0)
+    g = np.concatenate(gts) if gts else np.zeros(0)
+    finite = np.isfinite(err)
+    out = {"epe": float(err[finite].mean()) if finite.any() else float("nan")}
+    for t in THRESHOLDS:
+        out[f"bad{t}"] = float((err > t).mean() * 100.0) if err.size else float("nan")
+    out["holes"] = float((~finite).mean() * 100.0) if err.size else float("nan")
+    out["pixels"] = int(err.size)
+    if d1:
+        out["d1"] = float(((err > 3.0) & (err > 0.05 * np.abs(g))).mean() * 100.0) if err.size else float("nan")
+    return out

@@ -1,0 +1,131 @@
+"""Left and right matching-cost volumes from one feature pass per view.
+
+Conventions (SPEC section 1), with ``D`` disparity levels ``0 .. D-1``:
+
+* ``C_L[d, y, x] = cost(L(x, y), R(x - d, y))``
+* ``C_R[d, y, x] = cost(R(x, y), L(x + d, y)) = C_L[d, y, x + d]``
+
+Costs are ``-similarity`` (lower is better). Entries whose partner pixel falls outside the image get
+``invalid_cost`` (by default the worst cost the head can produce), so that a winner-takes-all never picks them.
+"""
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from .cost_net import MatchingCostNet
+
+
+def dot_cost_volume_naive(left: Tensor, right: Tensor, num_disparities: int, invalid_cost: float = 1.0) -> Tensor:
+    """Reference implementation, one slice per disparity: ``-<f_L(x), f_R(x - d)>``. Returns (B, D, H, W)."""
+    b, _, h, w = left.shape
+    vol = left.new_full((b, num_disparities, h, w), invalid_cost)
+    for d in range(min(num_disparities, w)):
+        vol[:, d, :, d:] = -(left[:, :, :, d:] * right[:, :, :, : w - d]).sum(dim=1)
+    return vol
+
+
+def dot_cost_volume(
+    left: Tensor, right: Tensor, num_disparities: int, invalid_cost: float = 1.0, tile: int | None = None,
+    max_chunk_elements: int = 24_000_000,
+) -> Tensor:
+    """``-<f_L(x), f_R(x - d)>`` for all d, as banded matrix products (compute-bound, no per-disparity temporaries).
+
+    The width is cut into tiles of ``tile`` columns; for each row and tile one (tile x C) @ (C x (tile + D - 1))
+    product gives every left/right pair the band needs, and a gather keeps the ``D`` diagonals. Rows are processed
+    in chunks so the intermediate stays under ``max_chunk_elements`` floats. Equal to
+    :func:`dot_cost_volume_naive` up to float rounding (tested).
+    """
+    if left.shape != right.shape:
+        raise ValueError(f"feature maps differ in shape: {tuple(left.shape)} vs {tuple(right.shape)}")
+    b, c, h, w = left.shape
+    dnum = num_disparities
+    t = tile or max(16, min(dnum, 64))
+    n_tiles = -(-w // t)
+    wp = n_tiles * t
+    # right padded on the left by D-1 (so x - d >= -(D-1) is addressable) and on the right up to the tiled width
+    right_p = torch.nn.functional.pad(right, (dnum - 1, wp - w))
+    left_p = torch.nn.functional.pad(left, (0, wp - w))
+    band = t + dnum - 1
+    # gather index: for tile column i and disparity d, right window column j = i + D - 1 - d
+    i = torch.arange(t, device=left.device)[:, None]
+    d = torch.arange(dnum, device=left.device)[None, :]
+    index = (i + dnum - 1 - d).expand(t, dnum)
+    out = left.new_empty((b, h, n_tiles, t, dnum))
+    rows = max(1, min(h, max_chunk_elements // max(1, b * n_tiles * t * band)))
+    for y0 in range(0, h, rows):
+        y1 = min(h, y0 + rows)
+        lt = left_p[:, :, y0:y1].reshape(b, c, y1 - y0, n_tiles, t).permute(0, 2, 3, 4, 1)  # B,h,nT,T,C
+        rw = right_p[:, :, y0:y1].unfold(3, band, t).permute(0, 2, 3, 1, 4)  # B,h,nT,C,band
+        prod = torch.matmul(lt, rw)  # B,h,nT,T,band
+        out[:, y0:y1] = torch.gather(prod, 4, index.expand(b, y1 - y0, n_tiles, t, dnum))
+    vol = -out.reshape(b, h, wp, dnum)[:, :, :w].permute(0, 3, 1, 2)
+    return mask_left_border(vol.contiguous(), invalid_cost)
+
+
+def mask_left_border(volume: Tensor, invalid_cost: float) -> Tensor:
+    """Set ``C_L[d, :, x]`` for ``x < d`` (partner left of the right image) to ``invalid_cost``, in place."""
+    w = volume.shape[-1]
+    for d in range(1, min(volume.shape[1], w + 1)):
+        volume[:, d, :, : min(d, w)] = invalid_cost
+    return volume
+
+
+def right_volume_from_left(left_volume: Tensor, invalid_cost: float) -> Tensor:
+    """``C_R[d, y, x] = C_L[d, y, x + d]``; entries with ``x + d >= W`` get ``invalid_cost``."""
+    b, dnum, h, w = left_volume.shape
+    right = left_volume.new_full((b, dnum, h, w), invalid_cost)
+    for d in range(min(dnum, w)):
+        right[:, d, :, : w - d] = left_volume[:, d, :, d:]
+    return right
+
+
+def decision_cost_volume(
+    net: MatchingCostNet, left: Tensor, right: Tensor, num_disparities: int, invalid_cost: float = 0.0,
+    max_chunk_elements: int = 16_000_000,
+) -> Tensor:
+    """Cost volume of a decision (hybrid / accurate) head: ``-P(match | f_L(x), f_R(x - d))`` for all d."""
+    assert net.decision is not None
+    proj_l, proj_r = net.decision.project(left, right)
+    b, hid, h, w = proj_l.shape
+    vol = left.new_full((b, num_disparities, h, w), invalid_cost)
+    rows = max(1, min(h, max_chunk_elements // max(1, b * hid * w)))
+    for y0 in range(0, h, rows):
+        y1 = min(h, y0 + rows)
+        pl, pr = proj_l[:, :, y0:y1], proj_r[:, :, y0:y1]
+        for d in range(min(num_disparities, w)):
+            vol[:, d, y0:y1, d:] = -net.decision.finish(pl[..., d:] + pr[..., : w - d])[:, 0]
+    return vol
+
+
+def invalid_cost_for(net: MatchingCostNet) -> float:
+    """Worst cost a head can produce: 1 for cosine heads (-(-1)), 0 for decision heads (-(0))."""
+    return 0.0 if net.decision is not None else 1.0
+
+
+def cost_volumes(
+    net: MatchingCostNet, left_features: Tensor, right_features: Tensor, num_disparities: int, head: str = "auto"
+) -> tuple[Tensor, Tensor]:
+    """Both views' cost volumes from one feature map per view. ``head``: fast | decision | hybrid | auto.
+
+    ``hybrid`` (Shaked & Wolf) averages the fast and the decision costs; ``auto`` uses the decision head when the
+    network has one (MC-CNN accurate, highway hybrid) and the fast head otherwise.
+    """
+    if head == "auto":
+        head = "decision" if net.decision is not None and not net.normalises_features else (
+            "hybrid" if net.decision is not None else "fast")
+    if head == "fast":
+        invalid = 1.0
+        left_vol = dot_cost_volume(left_features, right_features, num_disparities, invalid)
+    elif head in ("decision", "hybrid"):
+        if net.decision is None:
+            raise ValueError(f"head {head!r} needs a cost network with a decision network ({net.spec.kind} has none)")
+        invalid = 0.0
+        left_vol = decision_cost_volume(net, left_features, right_features, num_disparities, invalid)
+        if head == "hybrid":
+            invalid = 0.5
+            left_vol = 0.5 * (left_vol + dot_cost_volume(left_features, right_features, num_disparities, 1.0))
+            mask_left_border(left_vol, invalid)
+    else:
+        raise ValueError(f"unknown cost head {head!r}; expected fast, decision, hybrid or auto")
+    return left_vol, right_volume_from_left(left_vol, invalid)

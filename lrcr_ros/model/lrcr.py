@@ -1,0 +1,195 @@
+"""The Left-Right Comparative Recurrent model over a pair of cost volumes."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import torch
+from torch import Tensor, nn
+
+from .comparative import ComparativeBranch, consistency_error, induced_disparities
+from .convlstm import State, StackedConvLSTM
+from .disparity import local_soft_argmin, soft_argmin
+
+VARIANTS = ("full", "wo_comp", "wo_atten", "nonrecurrent")
+
+
+@dataclass
+class LRCRConfig:
+    """Shape and behaviour of :class:`LRCR` (stored in checkpoints and preset files).
+
+    ``hidden`` defaults to the paper's ``[D, 2D, 2D, D]`` and ``head_channels`` to ``D``. ``residual`` adds the
+    input cost volume (times a learned scale) to the head's output, so step 1 starts from the raw volume's
+    estimate; the paper presets leave it off. ``share_views`` runs the right view through the left view's weights
+    on horizontally flipped volumes (a flipped right volume is a left volume of the mirrored pair); off gives the
+    paper's two parallel networks. ``regression`` chooses the inference read-out: ``soft`` (equation (2) over all
+    disparities) or ``local`` (soft-argmin within ``local_radius`` of the winner). Training always uses ``soft``.
+    """
+
+    num_disparities: int = 64
+    hidden: list[int] | None = None
+    head_channels: int | None = None
+    kernel_size: int = 3
+    steps: int = 5
+    variant: str = "full"
+    residual: bool = False
+    share_views: bool = False
+    comparative_channels: int = 16
+    regression: str = "soft"
+    local_radius: int = 2
+    early_exit: float | None = None
+    cost_scale_init: float = 10.0
+
+    def __post_init__(self) -> None:
+        d = self.num_disparities
+        if d < 2:
+            raise ValueError(f"num_disparities must be at least 2, got {d}")
+        if self.variant not in VARIANTS:
+            raise ValueError(f"unknown LRCR variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
+        if self.regression not in ("soft", "local"):
+            raise ValueError(f"regression must be 'soft' or 'local', got {self.regression!r}")
+        if self.hidden is None:
+            self.hidden = [d, 2 * d, 2 * d, d]
+        if self.head_channels is None:
+            self.head_channels = d
+        if self.steps < 1:
+            raise ValueError(f"steps must be at least 1, got {self.steps}")
+
+    @staticmethod
+    def from_dict(d: dict) -> "LRCRConfig":
+        fields = LRCRConfig.__dataclass_fields__
+        unknown = sorted(set(d) - set(fields))
+        if unknown:
+            raise ValueError(f"unknown LRCR settings: {', '.join(unknown)}")
+        return LRCRConfig(**d)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class LRCROutput:
+    """Per-step results; index -1 is the final step. Maps are (B, 1, H, W)."""
+
+    disp_left: list[Tensor] = field(default_factory=list)
+    disp_right: list[Tensor] = field(default_factory=list)
+    attention_left: list[Tensor] = field(default_factory=list)
+    attention_right: list[Tensor] = field(default_factory=list)
+    cost_left: Tensor | None = None
+    cost_right: Tensor | None = None
+
+    @property
+    def steps_run(self) -> int:
+        return len(self.disp_left)
+
+
+class ViewNetwork(nn.Module):
+    """Stacked ConvLSTM + three 1x1 convolutions: (cost volume, error map) -> refined cost tensor."""
+
+    def __init__(self, cfg: LRCRConfig) -> None:
+        super().__init__()
+        d = cfg.num_disparities
+        assert cfg.hidden is not None and cfg.head_channels is not None
+        self.lstm = StackedConvLSTM(d + 1, cfg.hidden, cfg.kernel_size)
+        hc = cfg.head_channels
+        self.head = nn.Sequential(
+            nn.Conv2d(self.lstm.out_channels, hc, 1), nn.ReLU(),
+            nn.Conv2d(hc, hc, 1), nn.ReLU(),
+            nn.Conv2d(hc, d, 1),
+        )
+        self.residual = cfg.residual
+        if cfg.residual:
+            self.cost_scale = nn.Parameter(torch.tensor(float(cfg.cost_scale_init)))
+            nn.init.zeros_(self.head[-1].weight)
+            nn.init.zeros_(self.head[-1].bias)
+
+    def forward(self, cost: Tensor, error: Tensor, state: list[State] | None) -> tuple[Tensor, list[State]]:
+        h, state = self.lstm(torch.cat([cost, error], dim=1), state)
+        out = self.head(h)
+        if self.residual:
+            out = out + self.cost_scale * cost
+        return out, state
+
+
+class LRCR(nn.Module):
+    """T recurrent steps over both views' cost volumes, guided by learned left-right error maps."""
+
+    def __init__(self, cfg: LRCRConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        n_views = 1 if cfg.share_views else 2
+        self.views = nn.ModuleList([ViewNetwork(cfg) for _ in range(n_views)])
+        self.comparative = nn.ModuleList(
+            [ComparativeBranch(cfg.num_disparities, cfg.comparative_channels) for _ in range(n_views)]
+            if cfg.variant == "full" else [])
+
+    # -- helpers for the two layouts (shared weights on flipped right views, or two networks) -----------------
+    def _run_views(self, cost_l: Tensor, cost_r: Tensor, err_l: Tensor, err_r: Tensor, states):
+        if self.cfg.share_views:
+            b = cost_l.shape[0]
+            cost = torch.cat([cost_l, cost_r.flip(-1)], 0)
+            err = torch.cat([err_l, err_r.flip(-1)], 0)
+            out, states = self.views[0](cost, err, states)
+            return out[:b], out[b:].flip(-1), states
+        st_l, st_r = states if states is not None else (None, None)
+        out_l, st_l = self.views[0](cost_l, err_l, st_l)
+        out_r, st_r = self.views[1](cost_r, err_r, st_r)
+        return out_l, out_r, (st_l, st_r)
+
+    def _compare(self, d_l: Tensor, d_r: Tensor, i_l: Tensor, i_r: Tensor) -> tuple[Tensor, Tensor]:
+        if self.cfg.share_views:
+            b = d_l.shape[0]
+            e = self.comparative[0](torch.cat([d_l, d_r.flip(-1)], 0), torch.cat([i_l, i_r.flip(-1)], 0))
+            return e[:b], e[b:].flip(-1)
+        return self.comparative[0](d_l, i_l), self.comparative[1](d_r, i_r)
+
+    def read_out(self, cost: Tensor) -> Tensor:
+        """Disparity from a cost tensor: soft-argmin while training, the configured read-out otherwise."""
+        if self.training or self.cfg.regression == "soft":
+            return soft_argmin(cost)
+        return local_soft_argmin(cost, self.cfg.local_radius)
+
+    def error_maps(self, d_l: Tensor, d_r: Tensor) -> tuple[Tensor, Tensor]:
+        """Error maps of a step for the configured variant (learned, |D - D'|-based, or none)."""
+        if self.cfg.variant in ("wo_comp", "nonrecurrent"):
+            return torch.zeros_like(d_l), torch.zeros_like(d_r)
+        i_l, i_r = induced_disparities(d_l, d_r)
+        if self.cfg.variant == "wo_atten":
+            return consistency_error(d_l, i_l), consistency_error(d_r, i_r)
+        return self._compare(d_l, d_r, i_l, i_r)
+
+    def forward(self, cost_left: Tensor, cost_right: Tensor, steps: int | None = None,
+                early_exit: float | None = None) -> LRCROutput:
+        """Run ``steps`` (default: the config's; 1 for the non-recurrent variant) refinement steps.
+
+        ``early_exit`` (default: the config's) stops after a step whose attention maps of both views have a mean
+        below the threshold. Returns every step's disparities and attention maps for both views.
+        """
+        cfg = self.cfg
+        steps = 1 if cfg.variant == "nonrecurrent" else (steps or cfg.steps)
+        early_exit = cfg.early_exit if early_exit is None else early_exit
+        if cost_left.shape != cost_right.shape or cost_left.shape[1] != cfg.num_disparities:
+            raise ValueError(f"cost volumes must both be (B, {cfg.num_disparities}, H, W); got "
+                             f"{tuple(cost_left.shape)} and {tuple(cost_right.shape)}")
+        b, _, h, w = cost_left.shape
+        err_l = cost_left.new_zeros((b, 1, h, w))
+        err_r = cost_left.new_zeros((b, 1, h, w))
+        states = None
+        out = LRCROutput()
+        for _ in range(steps):
+            c_l, c_r, states = self._run_views(cost_left, cost_right, err_l, err_r, states)
+            d_l, d_r = self.read_out(c_l), self.read_out(c_r)
+            err_l, err_r = self.error_maps(d_l, d_r)
+            out.disp_left.append(d_l)
+            out.disp_right.append(d_r)
+            out.attention_left.append(err_l)
+            out.attention_right.append(err_r)
+            out.cost_left, out.cost_right = c_l, c_r
+            if early_exit is not None and cfg.variant != "wo_comp" and (
+                    float(err_l.mean()) < early_exit and float(err_r.mean()) < early_exit):
+                break
+        if cfg.variant in ("wo_comp", "nonrecurrent"):
+            # nothing is fed back, but the published attention still says where the views disagree
+            i_l, i_r = induced_disparities(out.disp_left[-1], out.disp_right[-1])
+            out.attention_left[-1] = consistency_error(out.disp_left[-1], i_l)
+            out.attention_right[-1] = consistency_error(out.disp_right[-1], i_r)
+        return out

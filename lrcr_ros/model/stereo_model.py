@@ -1,0 +1,78 @@
+"""Cost network + (optional) aggregation + LRCR, built from a preset: the learned part of the pipeline."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from torch import Tensor, nn
+
+from ..checkpoint import read_checkpoint
+from ..errors import InputError
+from ..presets import Preset, resolve_weights_path
+from .cost_net import CostNetSpec, MatchingCostNet, load_pretrained_mccnn
+from .cost_volume import cost_volumes
+from .lrcr import LRCR, LRCRConfig, LRCROutput
+
+
+def build_cost_net(preset: Preset) -> MatchingCostNet:
+    """The preset's cost network, with pretrained MC-CNN weights when it asks for them."""
+    spec_d = dict(preset.cost_network)
+    weights = spec_d.pop("weights", None)
+    spec = CostNetSpec.from_dict(spec_d)
+    if weights == "pretrained":
+        return load_pretrained_mccnn(spec.kind)
+    return MatchingCostNet(spec)
+
+
+def lrcr_config(preset: Preset) -> LRCRConfig:
+    return LRCRConfig.from_dict({**preset.lrcr, "num_disparities": preset.num_disparities})
+
+
+class StereoModel(nn.Module):
+    """Standardised gray images at working resolution -> cost volumes -> LRCR (or none, for WTA)."""
+
+    def __init__(self, preset: Preset) -> None:
+        super().__init__()
+        self.preset = preset
+        self.cost_net = build_cost_net(preset)
+        self.lrcr: LRCR | None = LRCR(lrcr_config(preset)) if preset.method == "lrcr" else None
+
+    @property
+    def num_disparities(self) -> int:
+        return self.preset.num_disparities
+
+    def volumes(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
+        """(B, 1, h, w) standardised images -> both views' (B, D, h, w) cost volumes (one feature pass a view)."""
+        return self.volumes_from_features(self.cost_net.features(torch.cat([left, right], 0)))
+
+    def volumes_from_features(self, features: Tensor) -> tuple[Tensor, Tensor]:
+        """Features of the left views then the right views, stacked on dim 0 -> both views' cost volumes."""
+        b = features.shape[0] // 2
+        return cost_volumes(self.cost_net, features[:b], features[b:], self.num_disparities, self.preset.cost_head)
+
+    def refine(self, vol_l: Tensor, vol_r: Tensor, steps: int | None = None,
+               early_exit: float | None = None) -> LRCROutput:
+        if self.lrcr is None:
+            raise RuntimeError("this preset has no LRCR (method: wta)")
+        return self.lrcr(vol_l, vol_r, steps=steps, early_exit=early_exit)
+
+
+def load_stereo_model(preset: Preset) -> StereoModel:
+    """Build the model and load the preset's checkpoint, strictly (missing or unexpected keys are an error)."""
+    model = StereoModel(preset)
+    if preset.weights:
+        path = resolve_weights_path(preset.weights, _preset_dir(preset))
+        ckpt = read_checkpoint(path)
+        if ckpt.get("cost_net") is not None:
+            model.cost_net.load_state_dict(ckpt["cost_net"], strict=True)
+        if model.lrcr is not None:
+            if ckpt.get("lrcr") is None:
+                raise InputError(f"checkpoint {path} has no LRCR weights but preset {preset.name!r} needs them")
+            model.lrcr.load_state_dict(ckpt["lrcr"], strict=True)
+    model.eval()
+    return model
+
+
+def _preset_dir(preset: Preset) -> Path | None:
+    return Path(preset.source).parent if preset.source else None
+

@@ -1,0 +1,244 @@
+"""``StereoPipeline``: the one entry point that the CLI, the ROS node and the bag tools all call.
+
+images -> validation -> gray, standardised, resized to the working resolution -> cost volumes -> LRCR (or WTA)
+-> read-out (sub-pixel) -> upsampled to the input resolution -> median / bilateral -> :class:`StereoResult`.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+import torch
+from torch import Tensor
+
+from .errors import InputError
+from .model.comparative import consistency_error, induced_disparities
+from .model.disparity import parabola_subpixel, winner_takes_all
+from .model.postprocess import PostProcessConfig, filter_disparity, upsample_disparity, upsample_map
+from .model.stereo_model import StereoModel, load_stereo_model
+from .presets import Preset, resolve_model
+
+SUPPORTED_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
+
+
+@dataclass
+class StepResult:
+    """One recurrent step at the input resolution (post-processed like the final output)."""
+
+    disparity: np.ndarray
+    disparity_right: np.ndarray
+    attention: np.ndarray
+    attention_right: np.ndarray
+
+
+@dataclass
+class StereoResult:
+    """Dense float32 maps at the input resolution; ``timings`` in milliseconds per stage and ``total``."""
+
+    disparity: np.ndarray
+    disparity_right: np.ndarray | None
+    attention: np.ndarray
+    attention_right: np.ndarray | None
+    steps: list[StepResult] = field(default_factory=list)
+    steps_run: int = 0
+    timings: dict[str, float] = field(default_factory=dict)
+    model: str = ""
+
+
+def validate_pair(left: np.ndarray, right: np.ndarray) -> None:
+    """Raise :class:`InputError` naming the problem with an image pair, before any tensor work."""
+    for name, img in (("left", left), ("right", right)):
+        if not isinstance(img, np.ndarray):
+            raise InputError(f"{name} image must be a numpy array, got {type(img).__name__}")
+        if img.size == 0 or img.ndim not in (2, 3) or min(img.shape[:2]) == 0:
+            raise InputError(f"{name} image is empty or not an image (shape {img.shape})")
+        if img.ndim == 3 and img.shape[2] not in (1, 3, 4):
+            raise InputError(f"{name} image has {img.shape[2]} channels; expected 1 (gray), 3 or 4 (colour)")
+        if img.dtype.type not in SUPPORTED_DTYPES:
+            raise InputError(f"{name} image has dtype {img.dtype}; expected uint8, uint16, float32 or float64")
+        if img.dtype.kind == "f" and not np.isfinite(img).all():
+            raise InputError(f"{name} image has non-finite (NaN or inf) pixels")
+        if min(img.shape[:2]) < 12:
+            raise InputError(f"{name} image is {img.shape[1]}x{img.shape[0]}; at least 12x12 pixels are needed")
+    if left.shape[:2] != right.shape[:2]:
+        raise InputError(f"left and right images differ in size: {left.shape[1]}x{left.shape[0]} vs "
+                         f"{right.shape[1]}x{right.shape[0]}")
+
+
+def to_gray(img: np.ndarray, channel_order: str = "rgb") -> np.ndarray:
+    """Any supported image -> float32 (H, W) gray in its own units (8 bit: 0..255, 16 bit: 0..65535)."""
+    x = img.astype(np.float32)
+    if x.ndim == 3:
+        if x.shape[2] == 1:
+            return x[:, :, 0]
+        rgb = x[:, :, :3]
+        if channel_order == "bgr":
+            rgb = rgb[:, :, ::-1]
+        return rgb @ np.array([0.299, 0.587, 0.114], np.float32)
+    return x
+
+
+def standardise(gray: np.ndarray) -> np.ndarray:
+    """Per-image zero mean, unit variance (as MC-CNN's inference does)."""
+    std = float(gray.std())
+    return (gray - float(gray.mean())) / (std if std > 1e-6 else 1.0)
+
+
+def unit_range(gray: np.ndarray) -> np.ndarray:
+    """Gray image rescaled to [0, 1] by its own min and max (the bilateral filter's guide)."""
+    lo, hi = float(gray.min()), float(gray.max())
+    return (gray - lo) / (hi - lo) if hi > lo else np.zeros_like(gray)
+
+
+class StereoPipeline:
+    """Stereo pair -> left (and right) disparity, attention maps, per-step results and timings.
+
+    Build with :meth:`from_model` from a preset name (``default``, ``fast``, ...), a preset YAML file or a
+    ``.pt`` checkpoint. ``steps`` and the post-processing switches can change between calls (live parameters).
+    """
+
+    def __init__(self, preset: Preset, model: StereoModel, device: str = "cpu") -> None:
+        self.preset = preset
+        self.model = model.to(device)
+        self.device = torch.device(device)
+        self.postprocess = PostProcessConfig.from_dict(preset.postprocess)
+        self.steps = int(model.lrcr.cfg.steps) if model.lrcr is not None else 1
+        self.early_exit: float | None = model.lrcr.cfg.early_exit if model.lrcr is not None else None
+
+    @classmethod
+    def from_model(cls, name_or_path: str = "default", device: str = "cpu", max_disparity: int | None = None,
+                   steps: int | None = None, threads: int | None = None) -> "StereoPipeline":
+        """Load a preset or checkpoint. ``max_disparity`` overrides the range (a WTA preset only, since the
+        LRCR's channels are its disparities); ``steps`` the number of recurrent steps."""
+        if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
+            raise InputError(f"device must be 'cpu' or 'cuda', got {device!r}")
+        if device.startswith("cuda") and not torch.cuda.is_available():
+            raise InputError("device 'cuda' was asked for but this torch build sees no CUDA GPU")
+        if threads:
+            torch.set_num_threads(int(threads))
+        preset = resolve_model(name_or_path)
+        if max_disparity is not None and int(max_disparity) != int(preset.max_disparity):
+            if preset.method != "wta":
+                raise InputError(f"model {preset.name!r} was trained for max_disparity {preset.max_disparity}; "
+                                 "a learned LRCR cannot change its range (use a WTA preset, or retrain)")
+            preset = replace(preset, max_disparity=int(max_disparity))
+        pipe = cls(preset, load_stereo_model(preset), device)
+        if steps is not None:
+            pipe.set_steps(steps)
+        return pipe
+
+    # -- live settings -------------------------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return self.preset.name
+
+    @property
+    def is_learned(self) -> bool:
+        return self.model.lrcr is not None
+
+    @property
+    def max_disparity(self) -> int:
+        return int(self.preset.max_disparity)
+
+    @property
+    def delta_d(self) -> float:
+        """Smallest disparity step the output resolves, in input pixels (sub-pixel read-outs: 1/16 px)."""
+        return 1.0 / 16.0 if (self.is_learned or self.postprocess.subpixel) else 1.0 / float(self.preset.scale)
+
+    def set_steps(self, steps: int) -> None:
+        if not 1 <= int(steps) <= 32:
+            raise InputError(f"steps must be in 1..32, got {steps}")
+        self.steps = int(steps)
+
+    def set_postprocess(self, **switches: object) -> None:
+        self.postprocess = PostProcessConfig.from_dict({**self.postprocess.to_dict(), **switches})
+
+    def describe(self) -> str:
+        return self.preset.description or self.preset.name
+
+    # -- inference -----------------------------------------------------------------------------------------
+    def prepare(self, left: np.ndarray, right: np.ndarray, channel_order: str = "rgb"
+                ) -> tuple[Tensor, Tensor, tuple[np.ndarray, np.ndarray]]:
+        """Validate, convert to standardised gray at the working resolution; also return full-res guides."""
+        validate_pair(left, right)
+        gl, gr = to_gray(left, channel_order), to_gray(right, channel_order)
+        guides = (unit_range(gl), unit_range(gr))
+        s = float(self.preset.scale)
+        if s != 1.0:
+            h, w = gl.shape
+            size = (max(12, round(w * s)), max(12, round(h * s)))
+            gl = cv2.resize(gl, size, interpolation=cv2.INTER_AREA)
+            gr = cv2.resize(gr, size, interpolation=cv2.INTER_AREA)
+        tl = torch.from_numpy(standardise(gl))[None, None].to(self.device)
+        tr = torch.from_numpy(standardise(gr))[None, None].to(self.device)
+        return tl, tr, guides
+
+    @torch.no_grad()
+    def __call__(self, left: np.ndarray, right: np.ndarray, channel_order: str = "rgb", keep_steps: bool = False,
+                 right_view: bool = True, steps: int | None = None) -> StereoResult:
+        """Disparity of the left view (and the right one when ``right_view``) at the input resolution.
+
+        ``keep_steps`` also returns every recurrent step's maps, post-processed like the final ones.
+        """
+        t0 = time.perf_counter()
+        tl, tr, guides = self.prepare(left, right, channel_order)
+        size = tuple(guides[0].shape)
+        timings: dict[str, float] = {"preprocess": _ms(t0)}
+        t = time.perf_counter()
+        feats = self.model.cost_net.features(torch.cat([tl, tr], 0))
+        timings["features"] = _ms(t)
+        t = time.perf_counter()
+        vol_l, vol_r = self.model.volumes_from_features(feats)
+        timings["cost_volume"] = _ms(t)
+        t = time.perf_counter()
+        raw_steps = self._disparity_steps(vol_l, vol_r, steps or self.steps)
+        timings["lrcr" if self.is_learned else "wta"] = _ms(t)
+        t = time.perf_counter()
+        finals = self._finish(raw_steps[-1], size, guides, right_view)
+        kept = [StepResult(*self._finish(s, size, guides, True)) for s in raw_steps] if keep_steps else []
+        timings["postprocess"] = _ms(t)
+        timings["total"] = _ms(t0)
+        disp, disp_r, att, att_r = finals
+        return StereoResult(disp, disp_r if right_view else None, att, att_r if right_view else None, kept,
+                            len(raw_steps), timings, self.name)
+
+    def _disparity_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int) -> list[tuple[Tensor, ...]]:
+        """Per step: (disp_l, disp_r, att_l, att_r) at the working resolution, read out as configured."""
+        pp = self.postprocess
+        if self.model.lrcr is None:
+            d_l, d_r = winner_takes_all(vol_l), winner_takes_all(vol_r)
+            if pp.subpixel:
+                d_l, d_r = parabola_subpixel(vol_l, d_l), parabola_subpixel(vol_r, d_r)
+            i_l, i_r = induced_disparities(d_l, d_r)
+            return [(d_l, d_r, consistency_error(d_l, i_l), consistency_error(d_r, i_r))]
+        out = self.model.refine(vol_l, vol_r, steps=steps, early_exit=self.early_exit)
+        results = []
+        for k in range(out.steps_run):
+            d_l, d_r = out.disp_left[k], out.disp_right[k]
+            results.append((d_l, d_r, out.attention_left[k], out.attention_right[k]))
+        if pp.subpixel:  # parabola around the winner of the final cost tensor replaces the soft read-out
+            assert out.cost_left is not None and out.cost_right is not None
+            d_l = parabola_subpixel(out.cost_left, winner_takes_all(out.cost_left))
+            d_r = parabola_subpixel(out.cost_right, winner_takes_all(out.cost_right))
+            results[-1] = (d_l, d_r, results[-1][2], results[-1][3])
+        return results
+
+    def _finish(self, step: tuple[Tensor, ...], size: tuple[int, int], guides: tuple[np.ndarray, np.ndarray],
+                right_view: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Upsample to the input size, then median / bilateral (each view guided by its own image)."""
+        d_l, d_r, a_l, a_r = step
+        disp = upsample_disparity(d_l, size)[0, 0].cpu().numpy()
+        att = upsample_map(a_l, size)[0, 0].clamp(0, 1).cpu().numpy()
+        disp = filter_disparity(disp, guides[0], self.postprocess)
+        if not right_view:
+            return disp, None, att, None  # type: ignore[return-value]
+        disp_r = upsample_disparity(d_r, size)[0, 0].cpu().numpy()
+        att_r = upsample_map(a_r, size)[0, 0].clamp(0, 1).cpu().numpy()
+        disp_r = filter_disparity(disp_r, guides[1], self.postprocess)
+        return disp, disp_r, att, att_r
+
+
+def _ms(t0: float) -> float:
+    return round((time.perf_counter() - t0) * 1000.0, 2)

@@ -1,0 +1,133 @@
+"""Model presets (YAML under ``config/presets``) and checkpoints (``.pt`` files that embed their preset).
+
+A preset names the whole chain: cost network, disparity range, working resolution, method (``wta`` or
+``lrcr``), LRCR shape, weights and post-processing. A checkpoint is ``{"format", "preset", "cost_net",
+"lrcr", "meta"}``; loading one needs nothing else.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import InputError
+
+CHECKPOINT_FORMAT = "lrcr_ros/1"
+PACKAGE_DIR = Path(__file__).resolve().parent
+WEIGHTS_DIR = PACKAGE_DIR / "weights"
+
+
+def config_dir() -> Path:
+    """The ``config`` folder: ``$LRCR_ROS_CONFIG_DIR``, the source tree's, or the installed ``share/lrcr_ros``."""
+    candidates = []
+    if os.environ.get("LRCR_ROS_CONFIG_DIR"):
+        candidates.append(Path(os.environ["LRCR_ROS_CONFIG_DIR"]))
+    candidates.append(PACKAGE_DIR.parent / "config")
+    candidates.append(Path(sys.prefix) / "share" / "lrcr_ros" / "config")
+    try:  # a colcon/ament install
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory("lrcr_ros")) / "config")
+    except Exception:  # noqa: BLE001 - not installed through ament, or no ament_index
+        pass
+    for c in candidates:
+        if (c / "presets").is_dir():
+            return c
+    raise InputError("cannot find lrcr_ros's config folder (set LRCR_ROS_CONFIG_DIR to the package's config/)")
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in (config_dir() / "presets").glob("*.yaml"))
+
+
+@dataclass
+class Preset:
+    """A parsed preset. ``lrcr`` and ``postprocess`` are plain dicts validated by their config classes."""
+
+    name: str
+    description: str = ""
+    cost_network: dict[str, Any] = field(default_factory=lambda: {"kind": "mccnn_fast", "weights": "pretrained"})
+    cost_head: str = "auto"
+    max_disparity: int = 64
+    scale: float = 1.0
+    method: str = "lrcr"
+    lrcr: dict[str, Any] = field(default_factory=dict)
+    weights: str | None = None
+    postprocess: dict[str, Any] = field(default_factory=dict)
+    aggregation: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        if self.method not in ("wta", "lrcr"):
+            raise InputError(f"preset {self.name!r}: method must be 'wta' or 'lrcr', not {self.method!r}")
+        if not 0.05 <= float(self.scale) <= 1.0:
+            raise InputError(f"preset {self.name!r}: scale must be in [0.05, 1], got {self.scale}")
+        if int(self.max_disparity) < 2:
+            raise InputError(f"preset {self.name!r}: max_disparity must be at least 2, got {self.max_disparity}")
+
+    @property
+    def num_disparities(self) -> int:
+        """Disparity levels at the working resolution: ``ceil(max_disparity * scale)``."""
+        return max(2, math.ceil(int(self.max_disparity) * float(self.scale)))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: copy.deepcopy(getattr(self, k)) for k in (
+            "name", "description", "cost_network", "cost_head", "max_disparity", "scale", "method", "lrcr",
+            "weights", "postprocess", "aggregation")}
+
+    @staticmethod
+    def from_dict(d: dict[str, Any], source: str = "") -> "Preset":
+        known = set(Preset.__dataclass_fields__) - {"source"}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise InputError(f"preset {d.get('name', source)!r}: unknown keys {', '.join(unknown)}")
+        return Preset(**{**d, "source": source})
+
+
+def load_preset_file(path: Path) -> Preset:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise InputError(f"preset file {path} is not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise InputError(f"preset file {path} must hold a mapping")
+    data.setdefault("name", path.stem)
+    return Preset.from_dict(data, source=str(path))
+
+
+def resolve_weights_path(weights: str, relative_to: Path | None = None) -> Path:
+    """A preset's ``weights``: an absolute path, a path relative to the preset file, or a file in the package."""
+    p = Path(weights)
+    for cand in ([p] if p.is_absolute() else [WEIGHTS_DIR / p, *([relative_to / p] if relative_to else []), p]):
+        if cand.is_file():
+            return cand
+    raise InputError(f"weights file {weights!r} not found (looked in {WEIGHTS_DIR}"
+                     f"{' and ' + str(relative_to) if relative_to else ''})")
+
+
+def resolve_model(name_or_path: str) -> Preset:
+    """A preset name (``default``, ``fast``, ...), a preset ``.yaml`` file, or a ``.pt`` checkpoint."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml"):
+        if not p.is_file():
+            raise InputError(f"no such preset file: {p}")
+        return load_preset_file(p)
+    if p.suffix == ".pt":
+        if not p.is_file():
+            raise InputError(f"no such checkpoint: {p}")
+        from .checkpoint import read_checkpoint
+
+        ckpt = read_checkpoint(p)
+        preset = Preset.from_dict({**ckpt["preset"], "weights": str(p.resolve())}, source=str(p))
+        return preset
+    path = config_dir() / "presets" / f"{name_or_path}.yaml"
+    if not path.is_file():
+        raise InputError(f"unknown model {name_or_path!r}: not a preset ({', '.join(preset_names())}), "
+                         "a .yaml preset file or a .pt checkpoint")
+    return load_preset_file(path)

@@ -1,0 +1,95 @@
+"""The numbers of a stereo_msgs/DisparityImage and of depth, from camera_info and the pipeline (pure functions).
+
+Conventions of stereo_image_proc: ``f`` is the (right) camera's fx = P[0], the baseline ``t = -P_right[3] /
+P_right[0]`` in metres, depth ``Z = f * t / d``; invalid disparities are below ``min_disparity`` (we publish
+them as ``min_disparity - 1``, never NaN), so its point_cloud node drops them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class StereoCalibration:
+    """fx (pixels) and baseline (metres) from the right camera's projection matrix P (row-major 3x4)."""
+
+    f: float
+    t: float
+    cx: float = 0.0
+    cy: float = 0.0
+    cx_right: float = 0.0
+
+    @property
+    def valid(self) -> bool:
+        return self.f > 0.0 and self.t > 0.0
+
+    @staticmethod
+    def from_projections(p_left: list[float] | np.ndarray | None, p_right: list[float] | np.ndarray | None
+                         ) -> "StereoCalibration":
+        """From the two camera_info P arrays (either may be missing: then f = t = 0)."""
+        if p_right is None or len(p_right) != 12 or float(p_right[0]) == 0.0:
+            return StereoCalibration(0.0, 0.0)
+        pr = [float(v) for v in p_right]
+        pl = [float(v) for v in p_left] if p_left is not None and len(p_left) == 12 else pr
+        return StereoCalibration(f=pr[0], t=-pr[3] / pr[0], cx=pl[2], cy=pl[6], cx_right=pr[2])
+
+
+@dataclass(frozen=True)
+class ValidWindow:
+    x_offset: int
+    y_offset: int
+    width: int
+    height: int
+
+
+def valid_window(height: int, width: int, max_disparity: int, border: int = 5) -> ValidWindow:
+    """Region where every disparity of the range had a partner pixel, clipped to the image (never negative).
+
+    Columns left of ``max_disparity`` could only see part of the range, and the cost network's 11x11 footprint
+    is padded within ``border`` pixels of the edges.
+    """
+    x0 = min(width, max_disparity + border)
+    y0 = min(height, border)
+    return ValidWindow(x0, y0, max(0, width - border - x0), max(0, height - 2 * y0))
+
+
+def invalid_value(min_disparity: float) -> float:
+    """The value written into invalid pixels: below ``min_disparity``, as stereo_image_proc expects."""
+    return float(min_disparity) - 1.0
+
+
+def depth_from_disparity(disparity: np.ndarray, calib: StereoCalibration, min_disparity: float = 0.0
+                         ) -> np.ndarray:
+    """Depth in metres ``f * t / (d - (cx - cx'))`` (``f t / d`` for equal principal points), NaN where the
+    disparity is invalid (``<= max(min_disparity, 0)``) or the calibration is unknown."""
+    d = np.asarray(disparity, np.float32)
+    out = np.full(d.shape, np.nan, np.float32)
+    if not calib.valid:
+        return out
+    dd = d - (calib.cx - calib.cx_right)
+    ok = np.isfinite(d) & (d > max(float(min_disparity), 0.0)) & (dd > 0)
+    out[ok] = calib.f * calib.t / dd[ok]
+    return out
+
+
+def points_from_disparity(disparity: np.ndarray, calib: StereoCalibration, min_disparity: float = 0.0
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) xyz in the left optical frame and the (N,) flat pixel indices they come from.
+
+    As stereo_image_proc's point_cloud node (via the stereo camera model): ``Z = f t / (d - (cx - cx'))``,
+    ``X = (u - cx) Z / f``, ``Y = (v - cy) Z / f``.
+    """
+    d = np.asarray(disparity, np.float32)
+    h, w = d.shape
+    if not calib.valid:
+        return np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
+    dd = d - (calib.cx - calib.cx_right)
+    ok = np.isfinite(d) & (d > max(float(min_disparity), 0.0)) & (dd > 0)
+    idx = np.flatnonzero(ok)
+    v, u = np.divmod(idx, w)
+    z = calib.f * calib.t / dd.ravel()[idx]
+    x = (u - calib.cx) * z / calib.f
+    y = (v - calib.cy) * z / calib.f
+    return np.stack([x, y, z], axis=1).astype(np.float32), idx

@@ -1,0 +1,71 @@
+"""sensor_msgs/Image <-> numpy without cv_bridge: pure functions over (encoding, size, step, endianness, bytes).
+
+Used by the node (rclpy messages) and the bag tools (rosbags messages) alike, so both decode identically.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+
+# encoding -> (numpy dtype, channels, channel order of colour data)
+ENCODINGS: dict[str, tuple[np.dtype, int, str]] = {
+    "mono8": (np.dtype(np.uint8), 1, "gray"),
+    "8UC1": (np.dtype(np.uint8), 1, "gray"),
+    "mono16": (np.dtype(np.uint16), 1, "gray"),
+    "16UC1": (np.dtype(np.uint16), 1, "gray"),
+    "rgb8": (np.dtype(np.uint8), 3, "rgb"),
+    "bgr8": (np.dtype(np.uint8), 3, "bgr"),
+    "8UC3": (np.dtype(np.uint8), 3, "bgr"),
+    "rgba8": (np.dtype(np.uint8), 4, "rgb"),
+    "bgra8": (np.dtype(np.uint8), 4, "bgr"),
+    "32FC1": (np.dtype(np.float32), 1, "gray"),
+}
+
+
+@dataclass(frozen=True)
+class DecodedImage:
+    """Pixels as (H, W) or (H, W, C) in the message's channel order, and that order (gray, rgb or bgr)."""
+
+    pixels: np.ndarray
+    channel_order: str
+
+
+def decode_image(encoding: str, height: int, width: int, step: int, is_bigendian: bool | int,
+                 data: bytes | bytearray | memoryview | np.ndarray) -> DecodedImage:
+    """Decode an Image message's fields; :class:`InputError` names any inconsistency (never a numpy error)."""
+    if encoding not in ENCODINGS:
+        raise InputError(f"unsupported image encoding {encoding!r}; supported: {', '.join(ENCODINGS)}")
+    dtype, channels, order = ENCODINGS[encoding]
+    if height <= 0 or width <= 0:
+        raise InputError(f"image has zero size ({width}x{height})")
+    row_bytes = width * channels * dtype.itemsize
+    if step < row_bytes:
+        raise InputError(f"image step {step} is smaller than width x bytes per pixel = {row_bytes}")
+    buf = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.view(np.uint8).ravel()
+    needed = step * (height - 1) + row_bytes
+    if buf.size < needed:
+        raise InputError(f"image data has {buf.size} bytes; {encoding} {width}x{height} with step {step} "
+                         f"needs {step * height}")
+    if buf.size < step * height:  # last row's padding may be missing; pad so the strided view is valid
+        buf = np.concatenate([buf, np.zeros(step * height - buf.size, np.uint8)])
+    rows = buf[: step * height].reshape(height, step)[:, :row_bytes]
+    big = bool(is_bigendian)
+    typed = np.ascontiguousarray(rows).view(dtype.newbyteorder(">" if big else "<"))
+    pixels = typed.astype(dtype, copy=False).reshape((height, width) if channels == 1 else (height, width, channels))
+    if dtype.kind == "f" and not np.isfinite(pixels).all():
+        raise InputError("float image has non-finite (NaN or inf) pixels")
+    return DecodedImage(pixels, order)
+
+
+def encode_image(pixels: np.ndarray, encoding: str) -> tuple[int, int, int, bytes]:
+    """(height, width, step, data) of little-endian, unpadded rows for one of :data:`ENCODINGS`."""
+    dtype, channels, _ = ENCODINGS[encoding]
+    arr = np.ascontiguousarray(pixels, dtype=dtype.newbyteorder("<"))
+    expected = 2 if channels == 1 else 3
+    if arr.ndim != expected or (channels > 1 and arr.shape[2] != channels):
+        raise InputError(f"cannot encode an array of shape {arr.shape} as {encoding}")
+    h, w = arr.shape[:2]
+    return h, w, w * channels * dtype.itemsize, arr.tobytes()
