@@ -25,6 +25,28 @@ def _load(command: str):
     return importlib.import_module(module_name)
 
 
+def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
+    """Split ``argv`` into the command's own arguments and its ROS arguments.
+
+    As rcl does: each ``--ros-args`` opens a block that runs to a lone ``--`` or the end. The ROS part keeps its
+    ``--ros-args`` markers, ready for ``rclpy.init(args=[program, *ros_args])``.
+    """
+    own: list[str] = []
+    ros: list[str] = []
+    in_ros = False
+    for arg in argv:
+        if arg == "--ros-args":
+            in_ros = True
+            ros.append(arg)
+        elif in_ros and arg == "--":
+            in_ros = False
+        elif in_ros:
+            ros.append(arg)
+        else:
+            own.append(arg)
+    return own, ros
+
+
 def run_command(command: str, argv: list[str] | None = None) -> int:
     """Parse ``argv`` for one command and run it; bad input becomes one line on stderr and exit code 2."""
     from .errors import InputError
@@ -32,7 +54,9 @@ def run_command(command: str, argv: list[str] | None = None) -> int:
     module = _load(command)
     parser = argparse.ArgumentParser(prog=f"lrcr_ros {command}", description=COMMANDS[command][1])
     module.add_arguments(parser)
-    args = parser.parse_args(argv)
+    own_argv, ros_argv = split_ros_args(list(sys.argv[1:] if argv is None else argv))
+    args = parser.parse_args(own_argv)
+    args.ros_args = ros_argv  # `--ros-args ...` blocks (ros2 run / ros2 launch), for rclpy.init
     try:
         return int(module.run(args) or 0)
     except InputError as exc:
