@@ -192,6 +192,10 @@ class StereoPipeline:
         t = time.perf_counter()
         vol_l, vol_r = self.model.volumes_from_features(feats)
         timings["cost_volume"] = _ms(t)
+        if self.model.aggregation.enabled:
+            t = time.perf_counter()
+            vol_l, vol_r = self.model.aggregate(vol_l, vol_r, tl, tr)
+            timings["aggregation"] = _ms(t)
         t = time.perf_counter()
         raw_steps = self._disparity_steps(vol_l, vol_r, steps or self.steps)
         timings["lrcr" if self.is_learned else "wta"] = _ms(t)

@@ -12,6 +12,7 @@ from ..presets import Preset, resolve_weights_path
 from .cost_net import CostNetSpec, MatchingCostNet, load_pretrained_mccnn
 from .cost_volume import cost_volumes
 from .lrcr import LRCR, LRCRConfig, LRCROutput
+from .sgm import SGMConfig, sgm_aggregate
 
 
 def build_cost_net(preset: Preset) -> MatchingCostNet:
@@ -29,12 +30,13 @@ def lrcr_config(preset: Preset) -> LRCRConfig:
 
 
 class StereoModel(nn.Module):
-    """Standardised gray images at working resolution -> cost volumes -> LRCR (or none, for WTA)."""
+    """Standardised gray images at working resolution -> cost volumes -> (SGM) -> LRCR (or none, for WTA)."""
 
     def __init__(self, preset: Preset) -> None:
         super().__init__()
         self.preset = preset
         self.cost_net = build_cost_net(preset)
+        self.aggregation = SGMConfig.from_dict(preset.aggregation or {})
         self.lrcr: LRCR | None = LRCR(lrcr_config(preset)) if preset.method == "lrcr" else None
 
     @property
@@ -42,8 +44,18 @@ class StereoModel(nn.Module):
         return self.preset.num_disparities
 
     def volumes(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
-        """(B, 1, h, w) standardised images -> both views' (B, D, h, w) cost volumes (one feature pass a view)."""
-        return self.volumes_from_features(self.cost_net.features(torch.cat([left, right], 0)))
+        """(B, 1, h, w) standardised images -> both views' (B, D, h, w) cost volumes (one feature pass a view),
+        aggregated when the preset asks for it."""
+        vol_l, vol_r = self.volumes_from_features(self.cost_net.features(torch.cat([left, right], 0)))
+        return self.aggregate(vol_l, vol_r, left, right)
+
+    def aggregate(self, vol_l: Tensor, vol_r: Tensor, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
+        """Semi-global aggregation of both volumes (guided by each view's image), if enabled; else unchanged."""
+        if not self.aggregation.enabled:
+            return vol_l, vol_r
+        b = vol_l.shape[0]
+        agg = sgm_aggregate(torch.cat([vol_l, vol_r], 0), self.aggregation, torch.cat([left, right], 0))
+        return agg[:b], agg[b:]
 
     def volumes_from_features(self, features: Tensor) -> tuple[Tensor, Tensor]:
         """Features of the left views then the right views, stacked on dim 0 -> both views' cost volumes."""

@@ -1,0 +1,11 @@
+# Pretrained MC-CNN fast costs, semi-global aggregation (4 paths, edge-aware P2), WTA, post-processing:
+# the classical MC-CNN pipeline without its cross-based aggregation, and the input volume of the LRCR presets.
+name: mccnn_sgm
+description: "pretrained MC-CNN fast + SGM (4 paths) + WTA + post-processing"
+cost_network: {kind: mccnn_fast, weights: pretrained}
+cost_head: fast
+max_disparity: 64
+scale: 1.0
+method: wta
+aggregation: {enabled: true, p1: 0.4, p2: 4.0, gradient_scale: 0.5}
+postprocess: {subpixel: true, median: true, bilateral: true}

@@ -1,0 +1,86 @@
+"""Semi-global aggregation of a cost volume (Hirschmueller 2008), the aggregation MC-CNN's own pipeline uses.
+
+For each path direction r the aggregated cost is
+``L_r(p, d) = C(p, d) + min(L_r(p-r, d), L_r(p-r, d+-1) + P1, min_k L_r(p-r, k) + P2) - min_k L_r(p-r, k)``
+and the result is the mean over the four paths (left, right, up, down). P2 is divided by ``1 + |dI| / gradient_scale`` across image edges
+(when a guide image is given), so disparity jumps are cheap where the image has an edge. Runs on torch tensors,
+vectorised across the scanlines of each direction.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import Tensor
+
+
+@dataclass
+class SGMConfig:
+    enabled: bool = False
+    p1: float = 0.2
+    p2: float = 1.0
+    gradient_scale: float = 0.0  # 0: constant P2; else P2 / (1 + |dI| / gradient_scale) with dI in std units
+
+    @staticmethod
+    def from_dict(d: dict) -> "SGMConfig":
+        unknown = sorted(set(d) - set(SGMConfig.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f"unknown aggregation settings: {', '.join(unknown)}")
+        return SGMConfig(**d)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _aggregate_rows(cost: Tensor, p1: float, p2: Tensor) -> Tensor:
+    """One left-to-right pass over (N, D, W) scanlines; ``p2`` is (N, W) (penalty for entering column x)."""
+    n, dnum, w = cost.shape
+    out = torch.empty_like(cost)
+    prev = cost[:, :, 0]
+    out[:, :, 0] = prev
+    inf = cost.new_full((n, 1), float("inf"))
+    for x in range(1, w):
+        prev_min = prev.min(dim=1, keepdim=True).values
+        up = torch.cat([prev[:, 1:], inf], 1)
+        down = torch.cat([inf, prev[:, :-1]], 1)
+        best = torch.minimum(torch.minimum(prev, torch.minimum(up, down) + p1), prev_min + p2[:, x: x + 1])
+        prev = cost[:, :, x] + best - prev_min
+        out[:, :, x] = prev
+    return out
+
+
+def _edge_penalty(guide: Tensor | None, p2: float, scale: float, axis: int) -> Tensor | None:
+    """(B, H, W) P2 map for steps along ``axis`` (-1: x, -2: y)."""
+    if guide is None or scale <= 0:
+        return None
+    g = guide[:, 0]
+    diff = (g - g.roll(1, dims=axis)).abs()
+    return p2 / (1.0 + diff / scale)
+
+
+def sgm_aggregate(cost: Tensor, cfg: SGMConfig, guide: Tensor | None = None) -> Tensor:
+    """(B, D, H, W) cost -> aggregated cost of the same shape (mean over the path directions)."""
+    b, dnum, h, w = cost.shape
+    total = torch.zeros_like(cost)
+    p2x = _edge_penalty(guide, cfg.p2, cfg.gradient_scale, -1)
+    p2y = _edge_penalty(guide, cfg.p2, cfg.gradient_scale, -2)
+    # horizontal: scanlines are rows -> (B*H, D, W)
+    rows = cost.permute(0, 2, 1, 3).reshape(b * h, dnum, w)
+    pen = (p2x if p2x is not None else cost.new_full((b, h, w), cfg.p2)).reshape(b * h, w)
+    for flip in (False, True):
+        src = rows.flip(-1) if flip else rows
+        pn = pen.flip(-1).roll(1, dims=-1) if flip else pen  # penalty of entering x from its predecessor
+        agg = _aggregate_rows(src, cfg.p1, pn)
+        agg = agg.flip(-1) if flip else agg
+        total += agg.reshape(b, h, dnum, w).permute(0, 2, 1, 3)
+    # vertical: scanlines are columns -> (B*W, D, H)
+    cols = cost.permute(0, 3, 1, 2).reshape(b * w, dnum, h)
+    pen = (p2y if p2y is not None else cost.new_full((b, h, w), cfg.p2)).permute(0, 2, 1).reshape(b * w, h)
+    for flip in (False, True):
+        src = cols.flip(-1) if flip else cols
+        pn = pen.flip(-1).roll(1, dims=-1) if flip else pen
+        agg = _aggregate_rows(src, cfg.p1, pn)
+        agg = agg.flip(-1) if flip else agg
+        total += agg.reshape(b, w, dnum, h).permute(0, 2, 3, 1)
+    return total / 4.0
+
