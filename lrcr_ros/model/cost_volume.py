@@ -66,7 +66,7 @@ def dot_cost_volume(
 def mask_left_border(volume: Tensor, invalid_cost: float) -> Tensor:
     """Set ``C_L[d, :, x]`` for ``x < d`` (partner left of the right image) to ``invalid_cost``, in place."""
     w = volume.shape[-1]
-    for d in range(1, min(volume.shape[1], w + 1)):
+    for d in range(1, volume.shape[1]):  # d >= W: the whole slice has no partner
         volume[:, d, :, : min(d, w)] = invalid_cost
     return volume
 

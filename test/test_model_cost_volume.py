@@ -1,0 +1,137 @@
+"""Cost volumes: the banded product equals the per-disparity reference, the right volume's index relation, the
+decision head's volume against a direct evaluation, and the optimum of a shifted texture at the true shift."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from lrcr_ros.model.cost_net import CostNetSpec, MatchingCostNet, load_pretrained_mccnn
+from lrcr_ros.model.cost_volume import (
+    cost_volumes, decision_cost_volume, dot_cost_volume, dot_cost_volume_naive, invalid_cost_for,
+    right_volume_from_left,
+)
+
+torch.set_num_threads(1)
+
+
+@pytest.mark.parametrize("num_disparities", [1, 5, 16, 37, 64])
+@pytest.mark.parametrize("tile", [None, 7, 16, 64])
+def test_banded_volume_equals_naive(num_disparities: int, tile: int | None) -> None:
+    """Widths that are not multiples of the tile, D larger than the width, and row chunking (small chunks)."""
+    torch.manual_seed(num_disparities)
+    for width in (10, 33, 100):
+        left, right = torch.randn(2, 6, 3, width), torch.randn(2, 6, 3, width)
+        ref = dot_cost_volume_naive(left, right, num_disparities, invalid_cost=1.0)
+        for chunk in (300, 24_000_000):
+            out = dot_cost_volume(left, right, num_disparities, 1.0, tile=tile, max_chunk_elements=chunk)
+            assert out.shape == (2, num_disparities, 3, width)
+            torch.testing.assert_close(out, ref, atol=1e-5, rtol=1e-5)
+
+
+def test_naive_volume_values_written_out() -> None:
+    torch.manual_seed(0)
+    left, right = torch.randn(1, 4, 2, 9), torch.randn(1, 4, 2, 9)
+    vol = dot_cost_volume_naive(left, right, 4, invalid_cost=7.0)
+    for d in range(4):
+        for x in range(9):
+            expected = 7.0 if x < d else -float((left[0, :, 1, x] * right[0, :, 1, x - d]).sum())
+            assert vol[0, d, 1, x].item() == pytest.approx(expected, abs=1e-5)
+
+
+def test_right_volume_obeys_index_relation_and_direct_definition() -> None:
+    """C_R[d, y, x] = C_L[d, y, x + d] = cost(R(x), L(x + d)); x + d >= W is invalid."""
+    torch.manual_seed(1)
+    w, dnum = 20, 6
+    left, right = torch.randn(1, 5, 4, w), torch.randn(1, 5, 4, w)
+    vol_l = dot_cost_volume(left, right, dnum, 1.0)
+    vol_r = right_volume_from_left(vol_l, 1.0)
+    for d in range(dnum):
+        torch.testing.assert_close(vol_r[:, d, :, : w - d], vol_l[:, d, :, d:])
+        assert bool((vol_r[:, d, :, w - d:] == 1.0).all())
+        direct = -(right[..., : w - d] * left[..., d:]).sum(1)
+        torch.testing.assert_close(vol_r[:, d, :, : w - d], direct, atol=1e-5, rtol=1e-5)
+
+
+def _small_hybrid_net() -> MatchingCostNet:
+    torch.manual_seed(2)
+    net = MatchingCostNet(CostNetSpec(kind="highway_hybrid", channels=8, hybrid_hidden=16, hybrid_layers=2))
+    return net.eval()
+
+
+def test_decision_volume_matches_direct_per_disparity_evaluation() -> None:
+    """-sigmoid(fl_blocks(concat(f_L(x), f_R(x - d)))) per disparity, row chunking on."""
+    net = _small_hybrid_net()
+    w, dnum = 17, 5
+    left, right = torch.randn(1, 8, 3, w), torch.randn(1, 8, 3, w)
+    with torch.no_grad():
+        vol = decision_cost_volume(net, left, right, dnum, invalid_cost=0.0, max_chunk_elements=100)
+        for d in range(dnum):
+            shifted = right[..., : w - d]
+            direct = -torch.sigmoid(net.decision.fl_blocks(torch.cat([left[..., d:], shifted], 1)))[:, 0]
+            torch.testing.assert_close(vol[:, d, :, d:], direct, atol=1e-6, rtol=1e-5)
+            assert bool((vol[:, d, :, :d] == 0.0).all())
+
+
+def test_hybrid_head_averages_fast_and_decision_costs() -> None:
+    net = _small_hybrid_net()
+    w, dnum = 15, 4
+    left = F.normalize(torch.randn(1, 8, 2, w), dim=1)
+    right = F.normalize(torch.randn(1, 8, 2, w), dim=1)
+    with torch.no_grad():
+        vol_l, vol_r = cost_volumes(net, left, right, dnum, head="hybrid")
+        assert cost_volumes(net, left, right, dnum, head="auto")[0].equal(vol_l)  # highway hybrid -> hybrid
+        for d in range(dnum):
+            fast = -(left[..., d:] * right[..., : w - d]).sum(1)
+            dec = -torch.sigmoid(net.decision.fl_blocks(torch.cat([left[..., d:], right[..., : w - d]], 1)))[:, 0]
+            torch.testing.assert_close(vol_l[:, d, :, d:], 0.5 * (fast + dec), atol=1e-6, rtol=1e-5)
+            assert bool((vol_l[:, d, :, :d] == 0.5).all())
+        torch.testing.assert_close(vol_r, right_volume_from_left(vol_l, 0.5))
+    with pytest.raises(ValueError, match="decision network"):
+        cost_volumes(MatchingCostNet(CostNetSpec("highway_fast", channels=8)), left, right, dnum, head="decision")
+    with pytest.raises(ValueError, match="unknown cost head"):
+        cost_volumes(net, left, right, dnum, head="bogus")
+
+
+def test_invalid_cost_is_the_worst_cost_of_each_head() -> None:
+    assert invalid_cost_for(MatchingCostNet(CostNetSpec("mccnn_fast"))) == 1.0
+    assert invalid_cost_for(_small_hybrid_net()) == 0.0
+
+
+def _shifted_texture(shift: int, h: int = 48, w: int = 96, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Random smoothed texture; the right view is the scene shifted: L(x) = R(x - shift)."""
+    rng = np.random.default_rng(seed)
+    big = rng.normal(size=(h, w + shift))
+    big = (big + np.roll(big, 1, 1) + np.roll(big, 1, 0)) / 3
+    left = big[:, :w]
+    right = big[:, shift: shift + w]
+    return left.astype(np.float32), right.astype(np.float32)
+
+
+@pytest.mark.parametrize("shift", [3, 9])
+def test_random_feature_volume_has_its_minimum_at_the_true_shift(shift: int) -> None:
+    """Features that are the texture itself (random per-pixel vectors) shifted by k px: argmin C_L = k."""
+    torch.manual_seed(3)
+    h, w, dnum = 6, 40, 16
+    big = F.normalize(torch.randn(1, 8, h, w + shift), dim=1)
+    left, right = big[..., :w], big[..., shift:]
+    vol_l, vol_r = cost_volumes(MatchingCostNet(CostNetSpec("mccnn_fast")), left, right, dnum, head="fast")
+    assert bool((vol_l.argmin(1)[..., shift:] == shift).all())
+    assert bool((vol_r.argmin(1)[..., : w - shift] == shift).all())
+
+
+def test_mccnn_volume_of_shifted_texture_has_its_minimum_at_the_true_shift() -> None:
+    """Pretrained MC-CNN fast features of a shifted random texture: WTA = shift away from the borders."""
+    net = load_pretrained_mccnn("mccnn_fast").eval()
+    shift, dnum = 7, 16
+    left, right = _shifted_texture(shift)
+    std = lambda a: torch.from_numpy((a - a.mean()) / a.std())[None, None]  # noqa: E731
+    with torch.no_grad():
+        feats = net.features(torch.cat([std(left), std(right)], 0))
+        vol_l, vol_r = cost_volumes(net, feats[:1], feats[1:], dnum)
+    interior = (slice(5, -5), slice(shift + 5, -5))  # 5 px: the receptive radius, padded by replication
+    wta_l = vol_l.argmin(1)[0][interior]
+    assert float((wta_l == shift).float().mean()) > 0.99
+    wta_r = vol_r.argmin(1)[0][5:-5, 5: -shift - 5]
+    assert float((wta_r == shift).float().mean()) > 0.99

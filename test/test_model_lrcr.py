@@ -1,0 +1,204 @@
+"""The LRCR recurrence: gradients reach every parameter from the step losses, every variant runs and feeds back
+what the paper says, early exit, and the shared-view layout's mirror symmetry."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from lrcr_ros.model.comparative import consistency_error, induced_disparities
+from lrcr_ros.model.lrcr import LRCR, VARIANTS, LRCRConfig
+
+torch.set_num_threads(1)
+D, H, W = 8, 10, 14
+
+
+def _volumes(seed: int = 0, batch: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    return torch.randn(batch, D, H, W, generator=g), torch.randn(batch, D, H, W, generator=g)
+
+
+def _model(seed: int = 0, **cfg) -> LRCR:
+    torch.manual_seed(seed)
+    return LRCR(LRCRConfig(num_disparities=D, comparative_channels=4, **cfg))
+
+
+def _step_loss(model: LRCR, vol_l, vol_r, gt_l, gt_r) -> torch.Tensor:
+    """L1 on every step, both views (the training loss of SPEC section 2)."""
+    out = model(vol_l, vol_r)
+    assert out.steps_run == model.cfg.steps
+    return sum((dl - gt_l).abs().mean() + (dr - gt_r).abs().mean()
+               for dl, dr in zip(out.disp_left, out.disp_right))
+
+
+def _params_without_gradient(model: LRCR) -> list[str]:
+    return [n for n, p in model.named_parameters() if p.grad is None or not bool(p.grad.abs().max() > 0)]
+
+
+@pytest.mark.parametrize("share_views", [False, True])
+@pytest.mark.parametrize("residual", [False, True])
+def test_gradients_reach_every_parameter_from_the_step_losses(share_views: bool, residual: bool) -> None:
+    model = _model(1, steps=2, share_views=share_views, residual=residual).train()
+    vol_l, vol_r = _volumes(1)
+    g = torch.Generator().manual_seed(2)
+    gt_l, gt_r = torch.rand(1, 1, H, W, generator=g) * (D - 1), torch.rand(1, 1, H, W, generator=g) * (D - 1)
+    names = [n for n, _ in model.named_parameters()]
+    assert any(n.startswith("comparative.") for n in names)
+    assert any(n.endswith("conv_h.weight") for n in names) and any(n.endswith("w_cf") for n in names)
+    loss = _step_loss(model, vol_l, vol_r, gt_l, gt_r)
+    loss.backward()
+    if residual:
+        # the residual head's last layer starts at zero (step 1 = the raw volume's estimate), so at
+        # initialisation only it and the cost scale see a gradient; after one update everything does
+        missing = _params_without_gradient(model)
+        assert all(".head.4." not in n and not n.endswith("cost_scale") for n in missing)
+        with torch.no_grad():
+            for p in model.parameters():
+                if p.grad is not None:
+                    p -= 0.1 * p.grad
+        model.zero_grad()
+        _step_loss(model, vol_l, vol_r, gt_l, gt_r).backward()
+    assert _params_without_gradient(model) == []
+
+
+def test_nonrecurrent_gradients_skip_only_the_recurrent_weights() -> None:
+    """Stage 1 (T = 1, H = C = 0): the W_h* and peephole-on-C_prev weights get no gradient, the rest do."""
+    model = _model(2, steps=1, variant="nonrecurrent").train()
+    vol_l, vol_r = _volumes(2)
+    out = model(vol_l, vol_r)
+    (out.disp_left[0].mean() + out.disp_right[0].mean()).backward()
+    missing = set(_params_without_gradient(model))
+    recurrent = {n for n, _ in model.named_parameters() if n.endswith(("conv_h.weight", "w_ci", "w_cf"))}
+    assert missing == recurrent
+    assert not any(n.startswith("comparative.") for n, _ in model.named_parameters())
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_every_variant_runs_and_returns_its_steps(variant: str) -> None:
+    model = _model(3, steps=3, variant=variant).eval()
+    vol_l, vol_r = _volumes(3, batch=2)
+    with torch.no_grad():
+        out = model(vol_l, vol_r)
+    expected = 1 if variant == "nonrecurrent" else 3
+    assert out.steps_run == expected
+    for maps in (out.disp_left, out.disp_right, out.attention_left, out.attention_right):
+        assert len(maps) == expected
+        assert all(m.shape == (2, 1, H, W) for m in maps)
+    for att in out.attention_left + out.attention_right:
+        assert float(att.min()) >= 0.0 and float(att.max()) <= 1.0
+    for disp in out.disp_left + out.disp_right:
+        assert float(disp.min()) >= 0.0 and float(disp.max()) <= D - 1
+    assert out.cost_left is not None and out.cost_left.shape == (2, D, H, W)
+
+
+def test_full_variant_attention_is_the_comparative_branch_on_d_and_warped_d() -> None:
+    model = _model(4, steps=3).eval()
+    vol_l, vol_r = _volumes(4)
+    with torch.no_grad():
+        out = model(vol_l, vol_r)
+        for k in range(3):
+            i_l, i_r = induced_disparities(out.disp_left[k], out.disp_right[k])
+            torch.testing.assert_close(out.attention_left[k], model.comparative[0](out.disp_left[k], i_l))
+            torch.testing.assert_close(out.attention_right[k], model.comparative[1](out.disp_right[k], i_r))
+        # the error map of step 1 is an input of step 2: changing the branch changes step 2, never step 1
+        for branch in model.comparative:
+            branch.conv2.bias.fill_(10.0)  # attention ~1 everywhere instead of ~0.5
+        again = model(vol_l, vol_r)
+    assert torch.equal(again.disp_left[0], out.disp_left[0])
+    assert float((again.disp_left[1] - out.disp_left[1]).abs().max()) > 1e-6
+
+
+def test_wo_atten_feeds_back_the_left_right_difference() -> None:
+    model = _model(5, steps=2, variant="wo_atten").eval()
+    vol_l, vol_r = _volumes(5)
+    with torch.no_grad():
+        out = model(vol_l, vol_r)
+    for k in range(2):
+        i_l, i_r = induced_disparities(out.disp_left[k], out.disp_right[k])
+        torch.testing.assert_close(out.attention_left[k], consistency_error(out.disp_left[k], i_l))
+        torch.testing.assert_close(out.attention_right[k], consistency_error(out.disp_right[k], i_r))
+
+
+def test_wo_comp_views_do_not_see_each_other() -> None:
+    """Without comparison a view's disparities at every step depend on its own cost volume only."""
+    model = _model(6, steps=3, variant="wo_comp").eval()
+    vol_l, vol_r = _volumes(6)
+    with torch.no_grad():
+        out = model(vol_l, vol_r)
+        other = model(vol_l, torch.randn_like(vol_r))
+    for k in range(3):
+        torch.testing.assert_close(other.disp_left[k], out.disp_left[k])
+    assert not torch.allclose(other.disp_right[-1], out.disp_right[-1])
+    # the published last-step attention still says where the views disagree
+    i_l, _ = induced_disparities(out.disp_left[-1], out.disp_right[-1])
+    torch.testing.assert_close(out.attention_left[-1], consistency_error(out.disp_left[-1], i_l))
+    # steps >= 2 differ from step 1 (the ConvLSTM state carries over)
+    assert not torch.allclose(out.disp_left[1], out.disp_left[0])
+
+
+def test_nonrecurrent_runs_one_step_and_ignores_recurrent_weights() -> None:
+    model = _model(7, steps=5, variant="nonrecurrent").eval()
+    vol_l, vol_r = _volumes(7)
+    with torch.no_grad():
+        out = model(vol_l, vol_r, steps=5)
+        for name, p in model.named_parameters():
+            if name.endswith(("conv_h.weight", "w_ci", "w_cf")):
+                p.normal_()
+        again = model(vol_l, vol_r, steps=5)
+    assert out.steps_run == again.steps_run == 1
+    torch.testing.assert_close(again.disp_left[0], out.disp_left[0])
+
+
+def test_early_exit_stops_before_t_when_the_threshold_is_high() -> None:
+    model = _model(8, steps=4).eval()
+    vol_l, vol_r = _volumes(8)
+    with torch.no_grad():
+        assert model(vol_l, vol_r, early_exit=1.01).steps_run == 1  # attention < 1 everywhere: quiet at once
+        assert model(vol_l, vol_r, early_exit=0.0).steps_run == 4  # never quiet
+        assert model(vol_l, vol_r).steps_run == 4
+        full = model(vol_l, vol_r)
+        first = max(float(full.attention_left[0].mean()), float(full.attention_right[0].mean()))
+        assert model(vol_l, vol_r, early_exit=first + 1e-6).steps_run == 1  # both views just below
+        lo, hi = sorted((float(full.attention_left[0].mean()), float(full.attention_right[0].mean())))
+        assert lo < hi
+        assert model(vol_l, vol_r, early_exit=(lo + hi) / 2).steps_run > 1  # one view quiet is not enough
+        model.cfg.early_exit = 1.01
+        assert model(vol_l, vol_r).steps_run == 1
+        assert model(vol_l, vol_r, steps=2).steps_run == 1
+
+
+def test_shared_views_layout_is_mirror_symmetric() -> None:
+    """share_views: the right view is the left network on flipped volumes, so mirroring the pair and swapping
+    the views swaps (and mirrors) the results, at every step and for the attention too."""
+    model = _model(9, steps=3, share_views=True).eval()
+    vol_l, vol_r = _volumes(9)
+    with torch.no_grad():
+        out = model(vol_l, vol_r)
+        mir = model(vol_r.flip(-1), vol_l.flip(-1))
+    for k in range(3):
+        torch.testing.assert_close(mir.disp_left[k], out.disp_right[k].flip(-1), atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(mir.disp_right[k], out.disp_left[k].flip(-1), atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(mir.attention_left[k], out.attention_right[k].flip(-1), atol=1e-5, rtol=1e-5)
+
+
+def test_read_out_is_soft_in_training_and_configurable_at_inference() -> None:
+    vol_l, vol_r = _volumes(10)
+    local = _model(10, steps=1, regression="local", local_radius=0)
+    with torch.no_grad():
+        out = local.eval()(vol_l, vol_r)
+        assert torch.equal(out.disp_left[0], out.cost_left.argmin(1, keepdim=True).float())  # radius 0 = WTA
+        trained = local.train()(vol_l, vol_r)
+    assert not torch.equal(trained.disp_left[0], trained.disp_left[0].round())
+
+
+def test_bad_configuration_and_shapes_are_refused() -> None:
+    with pytest.raises(ValueError, match="variant"):
+        LRCRConfig(num_disparities=D, variant="bogus")
+    with pytest.raises(ValueError, match="unknown LRCR settings"):
+        LRCRConfig.from_dict({"num_disparities": D, "colour": 1})
+    with pytest.raises(ValueError, match="steps"):
+        LRCRConfig(num_disparities=D, steps=0)
+    cfg = LRCRConfig(num_disparities=D)
+    assert cfg.hidden == [D, 2 * D, 2 * D, D] and cfg.head_channels == D
+    model = _model(11, steps=1)
+    with pytest.raises(ValueError, match="cost volumes"):
+        model(torch.zeros(1, D + 1, H, W), torch.zeros(1, D + 1, H, W))
