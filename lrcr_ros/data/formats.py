@@ -108,12 +108,23 @@ def write_disparity(path: str | Path, disparity: np.ndarray) -> None:
         write_kitti_disparity(path, disparity)
 
 
+def _imread_quietly(path: Path) -> np.ndarray | None:
+    """``cv2.imread`` with OpenCV's own log lines (printed to stderr for damaged files) switched off."""
+    log = cv2.utils.logging
+    level = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_SILENT)
+    try:
+        return cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    finally:
+        log.setLogLevel(level)
+
+
 def read_image(path: str | Path) -> np.ndarray:
     """Read an 8- or 16-bit gray or colour image as stored (colour returned in RGB order)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"no such image file: {path}")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    img = _imread_quietly(path)
     if img is None:
         raise InputError(f"cannot read image {path} (not an image format OpenCV reads, or a damaged file)")
     if img.ndim == 3 and img.shape[2] == 4:

@@ -1,0 +1,118 @@
+"""``python -m lrcr_ros predict`` round trips through PFM, NPY and KITTI PNG, and its errors on bad input."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from lrcr_ros.data.formats import read_disparity, read_image
+from lrcr_ros.pipeline import StereoPipeline
+
+torch.set_num_threads(1)
+REPO = Path(__file__).resolve().parents[1]
+TIMEOUT_S = 120
+
+
+def _predict(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "lrcr_ros", "predict", "--threads", "1", *args],
+                          capture_output=True, text=True, cwd=REPO, timeout=TIMEOUT_S)
+
+
+@pytest.fixture(scope="module")
+def pair_dir(tmp_path_factory) -> Path:
+    """A 96x160 crop of the half-size Motorcycle pair as PNG files, and a tiny preset YAML."""
+    from skimage.data import stereo_motorcycle
+
+    d = tmp_path_factory.mktemp("predict")
+    left, right, _ = stereo_motorcycle()
+    for name, img in (("left", left), ("right", right)):
+        half = cv2.resize(img, (370, 250), interpolation=cv2.INTER_AREA)[80:176, 100:260]
+        cv2.imwrite(str(d / f"{name}.png"), cv2.cvtColor(half, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(d / "small.png"), np.zeros((90, 160, 3), np.uint8))
+    (d / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n this is not really a png")
+    preset = {"name": "tiny_cli", "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"},
+              "cost_head": "fast", "max_disparity": 32, "scale": 0.5, "method": "wta",
+              "postprocess": {"subpixel": True, "median": True, "bilateral": True}}
+    (d / "tiny.yaml").write_text(yaml.safe_dump(preset))
+    return d
+
+
+@pytest.fixture(scope="module")
+def reference(pair_dir: Path):
+    """StereoPipeline's output for the same files, in this process."""
+    pipe = StereoPipeline.from_model(str(pair_dir / "tiny.yaml"))
+    return pipe(read_image(pair_dir / "left.png"), read_image(pair_dir / "right.png"))
+
+
+@pytest.mark.parametrize("fmt,att_fmt,right_fmt", [("pfm", "npy", "png"), ("npy", "png", "pfm"),
+                                                    ("png", "pfm", "npy")])
+def test_round_trip_through_each_format(pair_dir: Path, reference, tmp_path: Path, fmt: str, att_fmt: str,
+                                        right_fmt: str) -> None:
+    out, att, right = tmp_path / f"d.{fmt}", tmp_path / f"a.{att_fmt}", tmp_path / f"r.{right_fmt}"
+    proc = _predict("--left", str(pair_dir / "left.png"), "--right", str(pair_dir / "right.png"),
+                    "--output", str(out), "--attention", str(att), "--right-output", str(right),
+                    "--model", str(pair_dir / "tiny.yaml"))
+    assert proc.returncode == 0, proc.stderr
+    lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
+    assert len(lines) == 1
+    record = json.loads(lines[0])
+    assert {"model", "height", "width", "steps", "total_ms"} <= set(record)
+    assert record["model"] == "tiny_cli" and (record["height"], record["width"]) == (96, 160)
+    assert record["steps"] == 1 and record["total_ms"] > 0
+    assert any(k.endswith("_ms") and k != "total_ms" for k in record)  # per-stage times
+    for path, expected in ((out, reference.disparity), (att, reference.attention),
+                           (right, reference.disparity_right)):
+        got = read_disparity(path)
+        assert got.shape == (96, 160) and got.dtype == np.float32
+        if path.suffix == ".png":  # KITTI: uint16 of value * 256, rounded
+            assert float(np.abs(got - expected).max()) <= 0.5 / 256 + 1e-6
+        else:
+            np.testing.assert_array_equal(got, expected)
+    assert float(reference.disparity.max()) > 5  # a real disparity map, not zeros
+    if fmt == "pfm":  # the bytes themselves: Middlebury layout, little-endian (scale < 0), rows bottom to top
+        header = out.read_bytes().split(b"\n", 3)
+        assert header[0] == b"Pf" and header[1] == b"160 96" and float(header[2]) < 0
+        data = np.frombuffer(header[3], "<f4").reshape(96, 160)
+        np.testing.assert_array_equal(data[::-1], reference.disparity)
+
+
+def _assert_one_line_error(proc: subprocess.CompletedProcess, *words: str) -> None:
+    assert proc.returncode != 0
+    err = proc.stderr.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "Traceback" not in err
+    for word in words:
+        assert word in err, err
+
+
+def test_missing_file(pair_dir: Path, tmp_path: Path) -> None:
+    proc = _predict("--left", str(pair_dir / "nope.png"), "--right", str(pair_dir / "right.png"),
+                    "--output", str(tmp_path / "d.pfm"), "--model", str(pair_dir / "tiny.yaml"))
+    _assert_one_line_error(proc, "no such image file", "nope.png")
+    assert not (tmp_path / "d.pfm").exists()
+
+
+def test_size_mismatch(pair_dir: Path, tmp_path: Path) -> None:
+    proc = _predict("--left", str(pair_dir / "left.png"), "--right", str(pair_dir / "small.png"),
+                    "--output", str(tmp_path / "d.npy"), "--model", str(pair_dir / "tiny.yaml"))
+    _assert_one_line_error(proc, "differ in size", "160x96", "160x90")
+    assert not (tmp_path / "d.npy").exists()
+
+
+def test_unreadable_image(pair_dir: Path, tmp_path: Path) -> None:
+    proc = _predict("--left", str(pair_dir / "left.png"), "--right", str(pair_dir / "broken.png"),
+                    "--output", str(tmp_path / "d.png"), "--model", str(pair_dir / "tiny.yaml"))
+    _assert_one_line_error(proc, "cannot read image", "broken.png")
+
+
+def test_bad_output_format(pair_dir: Path, tmp_path: Path) -> None:
+    proc = _predict("--left", str(pair_dir / "left.png"), "--right", str(pair_dir / "right.png"),
+                    "--output", str(tmp_path / "d.tiff"), "--model", str(pair_dir / "tiny.yaml"))
+    _assert_one_line_error(proc, "unsupported format", ".pfm")
