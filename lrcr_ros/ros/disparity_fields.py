@@ -44,15 +44,28 @@ class ValidWindow:
     height: int
 
 
-def valid_window(height: int, width: int, max_disparity: int, border: int = 5) -> ValidWindow:
+def valid_window(height: int, width: int, max_disparity: int, border: int = 5, view: str = "left") -> ValidWindow:
     """Region where every disparity of the range had a partner pixel, clipped to the image (never negative).
 
-    Columns left of ``max_disparity`` could only see part of the range, and the cost network's 11x11 footprint
-    is padded within ``border`` pixels of the edges.
+    Columns left of ``max_disparity`` could only see part of the range (right of ``width - max_disparity`` for
+    the right view), and the cost network's 11x11 footprint is padded within ``border`` pixels of the edges.
     """
-    x0 = min(width, max_disparity + border)
+    if view not in ("left", "right"):
+        raise ValueError(f"view must be 'left' or 'right', got {view!r}")
     y0 = min(height, border)
-    return ValidWindow(x0, y0, max(0, width - border - x0), max(0, height - 2 * y0))
+    if view == "left":
+        x0 = min(width, max_disparity + border)
+        return ValidWindow(x0, y0, max(0, width - border - x0), max(0, height - 2 * y0))
+    x0 = min(width, border)
+    return ValidWindow(x0, y0, max(0, width - max_disparity - border - x0), max(0, height - 2 * y0))
+
+
+def disparity_range(num_disparities: int, scale: float) -> tuple[float, float]:
+    """(min_disparity, max_disparity) in input pixels of a search over ``num_disparities`` levels (0 .. D-1)
+    made at ``scale`` times the input resolution."""
+    if num_disparities < 1 or not scale > 0:
+        raise ValueError(f"need num_disparities >= 1 and scale > 0, got {num_disparities}, {scale}")
+    return 0.0, (int(num_disparities) - 1) / float(scale)
 
 
 def invalid_value(min_disparity: float) -> float:
@@ -93,3 +106,11 @@ def points_from_disparity(disparity: np.ndarray, calib: StereoCalibration, min_d
     x = (u - calib.cx) * z / calib.f
     y = (v - calib.cy) * z / calib.f
     return np.stack([x, y, z], axis=1).astype(np.float32), idx
+
+
+def mark_invalid(disparity: np.ndarray, min_disparity: float) -> np.ndarray:
+    """A float32 copy with non-finite values and values below ``min_disparity`` set to
+    :func:`invalid_value` (the DisparityImage convention; never NaN)."""
+    d = np.array(disparity, np.float32, copy=True)
+    d[~np.isfinite(d) | (d < float(min_disparity))] = invalid_value(min_disparity)
+    return d

@@ -25,6 +25,15 @@ ENCODINGS: dict[str, tuple[np.dtype, int, str]] = {
 }
 
 
+class ImageError(InputError):
+    """A bad Image message; ``kind`` names the problem for counters: unsupported_encoding, zero_size,
+    step_too_small, data_too_short or non_finite."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
 @dataclass(frozen=True)
 class DecodedImage:
     """Pixels as (H, W) or (H, W, C) in the message's channel order, and that order (gray, rgb or bgr)."""
@@ -35,20 +44,22 @@ class DecodedImage:
 
 def decode_image(encoding: str, height: int, width: int, step: int, is_bigendian: bool | int,
                  data: bytes | bytearray | memoryview | np.ndarray) -> DecodedImage:
-    """Decode an Image message's fields; :class:`InputError` names any inconsistency (never a numpy error)."""
+    """Decode an Image message's fields; :class:`ImageError` (an :class:`InputError`) names any inconsistency."""
     if encoding not in ENCODINGS:
-        raise InputError(f"unsupported image encoding {encoding!r}; supported: {', '.join(ENCODINGS)}")
+        raise ImageError("unsupported_encoding",
+                         f"unsupported image encoding {encoding!r}; supported: {', '.join(ENCODINGS)}")
     dtype, channels, order = ENCODINGS[encoding]
     if height <= 0 or width <= 0:
-        raise InputError(f"image has zero size ({width}x{height})")
+        raise ImageError("zero_size", f"image has zero size ({width}x{height})")
     row_bytes = width * channels * dtype.itemsize
     if step < row_bytes:
-        raise InputError(f"image step {step} is smaller than width x bytes per pixel = {row_bytes}")
+        raise ImageError("step_too_small",
+                         f"image step {step} is smaller than width x bytes per pixel = {row_bytes}")
     buf = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.view(np.uint8).ravel()
     needed = step * (height - 1) + row_bytes
     if buf.size < needed:
-        raise InputError(f"image data has {buf.size} bytes; {encoding} {width}x{height} with step {step} "
-                         f"needs {step * height}")
+        raise ImageError("data_too_short", f"image data has {buf.size} bytes; {encoding} {width}x{height} with "
+                         f"step {step} needs {step * height}")
     if buf.size < step * height:  # last row's padding may be missing; pad so the strided view is valid
         buf = np.concatenate([buf, np.zeros(step * height - buf.size, np.uint8)])
     rows = buf[: step * height].reshape(height, step)[:, :row_bytes]
@@ -56,7 +67,7 @@ def decode_image(encoding: str, height: int, width: int, step: int, is_bigendian
     typed = np.ascontiguousarray(rows).view(dtype.newbyteorder(">" if big else "<"))
     pixels = typed.astype(dtype, copy=False).reshape((height, width) if channels == 1 else (height, width, channels))
     if dtype.kind == "f" and not np.isfinite(pixels).all():
-        raise InputError("float image has non-finite (NaN or inf) pixels")
+        raise ImageError("non_finite", "float image has non-finite (NaN or inf) pixels")
     return DecodedImage(pixels, order)
 
 

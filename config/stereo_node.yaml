@@ -1,0 +1,37 @@
+# Parameters of lrcr_ros stereo_node (docs/node.md lists each one with its range).
+#   python -m lrcr_ros stereo_node --ros-args --params-file config/stereo_node.yaml
+#   ros2 run lrcr_ros stereo_node --ros-args --params-file $(ros2 pkg prefix lrcr_ros)/share/lrcr_ros/config/stereo_node.yaml
+# "/**" applies to the node whatever its name and namespace (launch files may rename it).
+/**:
+  ros__parameters:
+    # model: a preset name (default, fast, mccnn_wta, ...), a preset .yaml file or a .pt checkpoint
+    model: default
+    device: cpu                 # cpu, cuda or cuda:N
+    max_disparity: 0            # 0: the model's range (only WTA presets can change it)
+    threads: 0                  # torch CPU threads; 0: torch's default
+    input_scale: 1.0            # 0.1..1: downscale the inputs before inference (outputs stay at input size)
+
+    # inputs
+    input_qos: sensor_data      # sensor_data (best effort, matches any publisher) or reliable
+    approximate_sync: false     # false: left/right/camera_info stamps must be equal
+    approximate_sync_tolerance_seconds: 0.01
+    queue_size: 5               # messages kept per input while waiting for partners
+
+    # outputs (publishers are reliable, keep-last output_qos_depth)
+    output_qos_depth: 2
+    publish:
+      attention: true           # attention (32FC1 in [0, 1])
+      right: false              # right/disparity, right/attention
+      depth: false              # depth (32FC1 metres)
+      points2: false            # points2 (PointCloud2 xyz + intensity)
+
+    # live parameters (take effect on the next pair); left out here, they default to the model preset's
+    # steps: 4
+    # postprocess:
+    #   subpixel: true
+    #   median: true
+    #   bilateral: true
+    points2_attention_threshold: 0.5
+
+    diagnostics_period: 1.0     # seconds between /diagnostics messages
+    silent_input_timeout: 5.0   # warn when an input has been silent this long

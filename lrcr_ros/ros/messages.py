@@ -1,0 +1,82 @@
+"""rclpy messages <-> numpy for the stereo node: Image decoding, 32FC1 images, DisparityImage, PointCloud2.
+
+The numbers come from :mod:`lrcr_ros.ros.disparity_fields` and the pixel layout from
+:mod:`lrcr_ros.ros.image_codec`, which the bag tools use too.
+"""
+from __future__ import annotations
+
+import numpy as np
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
+from std_msgs.msg import Header
+from stereo_msgs.msg import DisparityImage
+
+from .disparity_fields import StereoCalibration, ValidWindow
+from .image_codec import DecodedImage, decode_image, encode_image
+
+POINT_FIELDS = ("x", "y", "z", "intensity")
+
+
+def decode(msg: Image) -> DecodedImage:
+    """A sensor_msgs/Image as pixels (raises :class:`~lrcr_ros.ros.image_codec.ImageError`)."""
+    return decode_image(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.is_bigendian, msg.data)
+
+
+def copy_header(header: Header, frame_id: str | None = None) -> Header:
+    h = Header(frame_id=header.frame_id if frame_id is None else frame_id)
+    h.stamp.sec, h.stamp.nanosec = header.stamp.sec, header.stamp.nanosec
+    return h
+
+
+def float_image(pixels: np.ndarray, header: Header) -> Image:
+    """A 32FC1 sensor_msgs/Image (little-endian, unpadded rows)."""
+    h, w, step, data = encode_image(np.asarray(pixels, np.float32), "32FC1")
+    msg = Image(header=header, height=h, width=w, encoding="32FC1", is_bigendian=0, step=step)
+    msg.data = data
+    return msg
+
+
+def image_pixels(msg: Image) -> np.ndarray:
+    """The pixels of a received Image (any supported encoding)."""
+    return decode(msg).pixels
+
+
+def disparity_image(disparity: np.ndarray, header: Header, calib: StereoCalibration, min_disparity: float,
+                    max_disparity: float, delta_d: float, window: ValidWindow) -> DisparityImage:
+    """A stereo_msgs/DisparityImage as stereo_image_proc's disparity node fills it."""
+    msg = DisparityImage(header=header, image=float_image(disparity, header), f=float(calib.f), t=float(calib.t),
+                         min_disparity=float(min_disparity), max_disparity=float(max_disparity),
+                         delta_d=float(delta_d))
+    msg.valid_window.x_offset = int(window.x_offset)
+    msg.valid_window.y_offset = int(window.y_offset)
+    msg.valid_window.width = int(window.width)
+    msg.valid_window.height = int(window.height)
+    msg.valid_window.do_rectify = False
+    return msg
+
+
+def calibration(left: CameraInfo | None, right: CameraInfo | None) -> StereoCalibration:
+    """f, baseline and principal points from the two camera_info messages (f = t = 0 without the right one)."""
+    return StereoCalibration.from_projections(None if left is None else list(left.p),
+                                              None if right is None else list(right.p))
+
+
+def point_cloud(xyz: np.ndarray, intensity: np.ndarray, header: Header) -> PointCloud2:
+    """An unorganised (height 1), dense PointCloud2 with float32 fields x, y, z, intensity."""
+    n = int(xyz.shape[0])
+    packed = np.empty((n, 4), np.dtype("<f4"))
+    packed[:, :3] = xyz
+    packed[:, 3] = intensity
+    fields = [PointField(name=name, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+              for i, name in enumerate(POINT_FIELDS)]
+    msg = PointCloud2(header=header, height=1, width=n, fields=fields, is_bigendian=False, point_step=16,
+                      row_step=16 * n, is_dense=True)
+    msg.data = packed.tobytes()
+    return msg
+
+
+def cloud_array(msg: PointCloud2) -> np.ndarray:
+    """(N, 4) float32 x, y, z, intensity of a cloud made by :func:`point_cloud`."""
+    names = [f.name for f in msg.fields]
+    if names != list(POINT_FIELDS) or msg.point_step != 16:
+        raise ValueError(f"not an xyz+intensity cloud: fields {names}, point_step {msg.point_step}")
+    return np.frombuffer(bytes(msg.data), np.dtype("<f4")).reshape(-1, 4)

@@ -1,0 +1,118 @@
+"""The stereo node's ROS parameters: names, defaults, descriptions, ranges, and which ones change live.
+
+:data:`STATIC_PARAMS` are read once at start-up (read-only afterwards). :func:`live_params` are declared after
+the model is loaded (their defaults come from the preset) and take effect on the next pair when set.
+Names are stable: ``config/stereo_node.yaml``, docs/node.md and the bag tools use them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..errors import InputError
+
+INPUT_QOS_CHOICES = ("sensor_data", "reliable")
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One declared parameter. ``int_range`` / ``float_range`` are inclusive; ``choices`` for strings."""
+
+    name: str
+    default: Any
+    description: str
+    live: bool = False
+    int_range: tuple[int, int] | None = None
+    float_range: tuple[float, float] | None = None
+    choices: tuple[str, ...] | None = None
+
+    def check(self, value: Any) -> str | None:
+        """Why ``value`` is not acceptable (None when it is); ranges are also enforced by rclpy."""
+        if self.choices is not None and value not in self.choices:
+            return f"parameter {self.name!r} must be one of {', '.join(self.choices)}; got {value!r}"
+        if self.int_range is not None and not self.int_range[0] <= int(value) <= self.int_range[1]:
+            return f"parameter {self.name!r} must be in {self.int_range[0]}..{self.int_range[1]}; got {value}"
+        if self.float_range is not None and not self.float_range[0] <= float(value) <= self.float_range[1]:
+            return f"parameter {self.name!r} must be in [{self.float_range[0]}, {self.float_range[1]}]; got {value}"
+        return None
+
+
+STATIC_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("model", "default", "preset name (default, fast, mccnn_wta, ...), a preset .yaml file or a .pt "
+              "checkpoint"),
+    ParamSpec("device", "cpu", "torch device: cpu, cuda or cuda:N", choices=None),
+    ParamSpec("max_disparity", 0, "disparity search range in working pixels; 0 keeps the model's (WTA presets "
+              "only can change it)", int_range=(0, 1024)),
+    ParamSpec("threads", 0, "torch CPU threads; 0 keeps torch's default", int_range=(0, 256)),
+    ParamSpec("input_scale", 1.0, "downscale factor applied to the input images before inference; outputs are "
+              "upsampled back to the input size", float_range=(0.1, 1.0)),
+    ParamSpec("input_qos", "sensor_data", "QoS of the input subscriptions: sensor_data (best effort, REP 2003) "
+              "or reliable", choices=INPUT_QOS_CHOICES),
+    ParamSpec("output_qos_depth", 2, "history depth of the (reliable) output publishers", int_range=(1, 5)),
+    ParamSpec("approximate_sync", False, "pair inputs whose stamps differ by up to "
+              "approximate_sync_tolerance_seconds instead of requiring equal stamps"),
+    ParamSpec("approximate_sync_tolerance_seconds", 0.01, "largest stamp difference of an approximate set "
+              "(keep it below half the frame period)", float_range=(0.0, 1.0)),
+    ParamSpec("queue_size", 5, "messages kept per input while waiting for their partners", int_range=(1, 100)),
+    ParamSpec("publish.attention", True, "publish the left attention map on 'attention'"),
+    ParamSpec("publish.right", False, "also publish 'right/disparity' and 'right/attention'"),
+    ParamSpec("publish.depth", False, "publish 'depth' (32FC1 metres, NaN where unknown)"),
+    ParamSpec("publish.points2", False, "publish 'points2' (PointCloud2 xyz + intensity)"),
+    ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", float_range=(0.05, 60.0)),
+    ParamSpec("silent_input_timeout", 5.0, "warn when an input topic has been silent this many seconds",
+              float_range=(0.5, 3600.0)),
+)
+
+
+def live_params(steps: int, postprocess: dict[str, Any]) -> tuple[ParamSpec, ...]:
+    """Parameters that change without a restart; defaults from the loaded model."""
+    return (
+        ParamSpec("steps", int(steps), "recurrent LRCR steps per pair (the model's by default; no effect on a "
+                  "WTA model)", live=True, int_range=(1, 32)),
+        ParamSpec("postprocess.subpixel", bool(postprocess["subpixel"]), "parabola sub-pixel read-out",
+                  live=True),
+        ParamSpec("postprocess.median", bool(postprocess["median"]), "5x5 median filter", live=True),
+        ParamSpec("postprocess.bilateral", bool(postprocess["bilateral"]), "joint bilateral filter guided by the "
+                  "image", live=True),
+        ParamSpec("points2_attention_threshold", 0.5, "points whose attention is above this are left out of "
+                  "points2", live=True, float_range=(0.0, 1.0)),
+    )
+
+
+def descriptor(spec: ParamSpec):
+    """rcl_interfaces/ParameterDescriptor of a spec (ranges, read-only unless live)."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+    d = ParameterDescriptor(name=spec.name, description=spec.description, read_only=not spec.live)
+    if spec.int_range is not None:
+        d.integer_range = [IntegerRange(from_value=spec.int_range[0], to_value=spec.int_range[1], step=1)]
+    if spec.float_range is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.float_range[0]),
+                                                     to_value=float(spec.float_range[1]), step=0.0)]
+    if spec.choices is not None:
+        d.additional_constraints = "one of: " + ", ".join(spec.choices)
+    return d
+
+
+def declare(node, specs: tuple[ParamSpec, ...]) -> dict[str, Any]:
+    """Declare ``specs`` on ``node`` (overrides from --params-file / -p apply) and return their values.
+
+    A value of the wrong type or out of range becomes one :class:`InputError` naming the parameter.
+    """
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+    values: dict[str, Any] = {}
+    for spec in specs:
+        try:
+            param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+        except InvalidParameterTypeException as exc:
+            raise InputError(f"parameter {spec.name!r} must be a {type(spec.default).__name__} "
+                             f"(e.g. {spec.default!r}): {exc}") from None
+        except InvalidParameterValueException as exc:
+            raise InputError(f"parameter {spec.name!r}: {exc}") from None
+        value = param.value
+        problem = spec.check(value)
+        if problem:
+            raise InputError(problem)
+        values[spec.name] = value
+    return values

@@ -1,0 +1,325 @@
+"""Test helpers for the stereo node over real DDS: the node in its own process, a tester node in this one.
+
+Not a test module (no ``test_`` prefix); the ``test_ros_*`` modules import it.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+VENV_PYTHON = REPO / ".venv" / "bin" / "python"
+PYTHON = str(VENV_PYTHON if VENV_PYTHON.exists() else Path(sys.executable))
+
+TINY_PRESET = {"name": "tiny", "description": "test preset: MC-CNN fast at half resolution, WTA",
+               "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"}, "cost_head": "fast",
+               "max_disparity": 16, "scale": 0.5, "method": "wta",
+               "postprocess": {"subpixel": True, "median": True, "bilateral": False}}
+
+FOCAL = 120.0
+BASELINE = 0.12
+FRAME_LEFT = "stereo_left_optical"
+FRAME_RIGHT = "stereo_right_optical"
+
+
+def ros_env(domain_id: int, extra: dict[str, str] | None = None) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
+               RCUTILS_LOGGING_BUFFERED_STREAM="0", OMP_NUM_THREADS="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env.update(extra or {})
+    return env
+
+
+def write_tiny_preset(folder: Path) -> Path:
+    path = folder / "tiny.yaml"
+    path.write_text(yaml.safe_dump(TINY_PRESET))
+    return path
+
+
+def write_params(folder: Path, params: dict[str, Any], name: str = "stereo_node_test.yaml") -> Path:
+    """A ROS params file applying ``params`` (nested dicts allowed) to any node."""
+    path = folder / name
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+    return path
+
+
+def motorcycle_pair(height: int = 120, width: int = 160) -> tuple[np.ndarray, np.ndarray]:
+    """skimage's Motorcycle pair (RGB uint8) downscaled to ``width`` and cropped to ``height`` rows."""
+    from skimage import data
+
+    left, right, _ = data.stereo_motorcycle()
+    scale = width / left.shape[1]
+    size = (width, max(height, round(left.shape[0] * scale)))
+    out = []
+    for img in (left, right):
+        small = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+        top = (small.shape[0] - height) // 2
+        out.append(np.ascontiguousarray(small[top: top + height]))
+    return out[0], out[1]
+
+
+def rss_kib(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise RuntimeError(f"no VmRSS for pid {pid}")
+
+
+class NodeProcess:
+    """``stereo_node`` in a subprocess with a params file; its output goes to a log file."""
+
+    def __init__(self, folder: Path, params: dict[str, Any], domain_id: int, command: list[str] | None = None,
+                 env: dict[str, str] | None = None, ros_args: list[str] | None = None) -> None:
+        self.params_file = write_params(folder, params)
+        self.log_path = folder / f"stereo_node_{domain_id}.log"
+        cmd = (command or [PYTHON, "-m", "lrcr_ros", "stereo_node"]) + \
+            ["--ros-args", "--params-file", str(self.params_file), *(ros_args or [])]
+        self._log = open(self.log_path, "w")
+        self.proc = subprocess.Popen(cmd, cwd=str(folder), stdout=self._log, stderr=subprocess.STDOUT,
+                                     env=env or ros_env(domain_id))
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def log(self) -> str:
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def stop(self) -> int | None:
+        if self.alive():
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self._log.close()
+        return self.proc.returncode
+
+
+def diag_values(array_msg: Any) -> dict[str, str]:
+    for status in array_msg.status:
+        if status.name.startswith("lrcr_ros"):
+            return {kv.key: kv.value for kv in status.values}
+    return {}
+
+
+class Tester:
+    __test__ = False  # not a pytest class
+    """A node in the test process: publishes the four inputs, records every output and /diagnostics."""
+
+    OUTPUTS = ("disparity", "attention", "right/disparity", "right/attention", "depth", "points2")
+
+    def __init__(self, domain_id: int, namespace: str = "/", input_reliable: bool = True) -> None:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        import rclpy
+        import rclpy.qos as qos
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+        from stereo_msgs.msg import DisparityImage
+
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("stereo_tester", namespace=namespace, context=self.context)
+        pub_qos = qos.QoSProfile(depth=10, reliability=qos.ReliabilityPolicy.RELIABLE if input_reliable
+                                 else qos.ReliabilityPolicy.BEST_EFFORT)
+        self.pubs = {"left_image": self.node.create_publisher(Image, "left/image_rect", pub_qos),
+                     "right_image": self.node.create_publisher(Image, "right/image_rect", pub_qos),
+                     "left_info": self.node.create_publisher(CameraInfo, "left/camera_info", pub_qos),
+                     "right_info": self.node.create_publisher(CameraInfo, "right/camera_info", pub_qos)}
+        self.lock = threading.Condition()
+        self.received: dict[str, list[tuple[float, Any]]] = {k: [] for k in self.OUTPUTS}
+        self.diagnostics: list[dict[str, str]] = []
+        types = {"disparity": DisparityImage, "right/disparity": DisparityImage, "points2": PointCloud2}
+        out_qos = qos.QoSProfile(depth=50, reliability=qos.ReliabilityPolicy.RELIABLE)
+        for topic in self.OUTPUTS:
+            self.node.create_subscription(types.get(topic, Image), topic,
+                                          lambda m, t=topic: self._store(t, m), out_qos)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._diag, 50)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # noqa: BLE001 - shutdown while spinning
+            pass
+
+    def _store(self, topic: str, msg: Any) -> None:
+        with self.lock:
+            self.received[topic].append((time.monotonic(), msg))
+            if len(self.received[topic]) > 400:
+                del self.received[topic][:200]
+            self.lock.notify_all()
+
+    def _diag(self, msg: Any) -> None:
+        values = diag_values(msg)
+        if values:
+            with self.lock:
+                self.diagnostics.append(values)
+                del self.diagnostics[:-20]
+                self.lock.notify_all()
+
+    def wait_for(self, predicate: Callable[[], Any], timeout: float, what: str = "condition") -> Any:
+        deadline = time.monotonic() + timeout
+        with self.lock:
+            while True:
+                value = predicate()
+                if value:
+                    return value
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+                self.lock.wait(min(left, 0.1))
+
+    def latest_diagnostics(self) -> dict[str, str]:
+        with self.lock:
+            return dict(self.diagnostics[-1]) if self.diagnostics else {}
+
+    def wait_ready(self, node: NodeProcess, timeout: float = 60.0, prime_camera_info: bool = True) -> None:
+        """Wait for the node's diagnostics and for all four input publishers to be matched by it.
+
+        ``prime_camera_info``: also publish camera_info (stamp 1 s) until the node has counted it, so the
+        node expects camera_info from the first image pair on.
+        """
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if not node.alive():
+                raise AssertionError(f"stereo_node exited ({node.proc.returncode}):\n{node.log()}")
+            diag = self.latest_diagnostics()
+            if diag and all(p.get_subscription_count() > 0 for p in self.pubs.values()):
+                if not prime_camera_info or int(diag.get("messages_received", 0)) >= 2:
+                    return
+                left, right = camera_infos(stamp(1), 16, 16)
+                self.pubs["left_info"].publish(left)
+                self.pubs["right_info"].publish(right)
+                time.sleep(0.3)
+            time.sleep(0.1)
+        raise AssertionError(f"stereo_node not ready after {timeout} s:\n{node.log()}")
+
+    def messages(self, topic: str) -> list[Any]:
+        with self.lock:
+            return [m for _, m in self.received[topic]]
+
+    def clear(self) -> None:
+        with self.lock:
+            for v in self.received.values():
+                v.clear()
+
+    def publish(self, left: Any, right: Any, infos: tuple[Any, Any] | None = None) -> None:
+        """Camera infos first (so the set is complete when the images land), then the images."""
+        if infos is not None:
+            self.pubs["left_info"].publish(infos[0])
+            self.pubs["right_info"].publish(infos[1])
+        self.pubs["left_image"].publish(left)
+        self.pubs["right_image"].publish(right)
+
+    def reply_to(self, stamp_ns: int, topic: str = "disparity", timeout: float = 30.0) -> Any:
+        from lrcr_ros.ros.sync import stamp_to_ns
+
+        def find():
+            for _, m in self.received[topic]:
+                if stamp_to_ns(m.header.stamp) == stamp_ns:
+                    return m
+            return None
+        return self.wait_for(find, timeout, f"{topic} with stamp {stamp_ns}")
+
+    def set_parameters(self, node_name: str, values: dict[str, Any], timeout: float = 10.0) -> list[Any]:
+        """Call ``<node>/set_parameters``; returns the SetParametersResult list."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        client = self.node.create_client(SetParameters, f"{node_name}/set_parameters")
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise AssertionError(f"no service {node_name}/set_parameters")
+            req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                    for k, v in values.items()])
+            future = client.call_async(req)
+            deadline = time.monotonic() + timeout
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.02)
+            if not future.done():
+                raise AssertionError("set_parameters timed out")
+            return list(future.result().results)
+        finally:
+            self.node.destroy_client(client)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2)
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def stamp(sec: int, nanosec: int = 0):
+    from builtin_interfaces.msg import Time
+
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def image_msg(pixels: np.ndarray, encoding: str, stamp_msg: Any, frame_id: str, pad: int = 0,
+              big_endian: bool = False, data: bytes | None = None):
+    """A sensor_msgs/Image of ``pixels``; ``pad`` extra bytes per row; big-endian multi-byte pixels."""
+    from sensor_msgs.msg import Image
+
+    arr = np.ascontiguousarray(pixels)
+    if big_endian:
+        arr = arr.astype(arr.dtype.newbyteorder(">"))
+    h, w = arr.shape[:2]
+    row = arr.reshape(h, -1).view(np.uint8)
+    if pad:
+        row = np.concatenate([row, np.zeros((h, pad), np.uint8)], axis=1)
+    msg = Image(height=h, width=w, encoding=encoding, is_bigendian=int(big_endian), step=row.shape[1])
+    msg.header.stamp, msg.header.frame_id = stamp_msg, frame_id
+    msg.data = row.tobytes() if data is None else data
+    return msg
+
+
+def camera_infos(stamp_msg: Any, width: int, height: int, f: float = FOCAL, baseline: float = BASELINE):
+    """Rectified left/right camera_info: P_right[3] = -f * baseline."""
+    from sensor_msgs.msg import CameraInfo
+
+    cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
+    out = []
+    for frame, tx in ((FRAME_LEFT, 0.0), (FRAME_RIGHT, -f * baseline)):
+        info = CameraInfo(width=width, height=height, distortion_model="plumb_bob")
+        info.header.stamp, info.header.frame_id = stamp_msg, frame
+        info.k = [f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0]
+        info.p = [f, 0.0, cx, tx, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+        out.append(info)
+    return out[0], out[1]
+
+
+def stereo_msgs_for(left: np.ndarray, right: np.ndarray, sec: int, encoding: str = "rgb8",
+                    with_info: bool = True):
+    st = stamp(sec)
+    infos = camera_infos(st, left.shape[1], left.shape[0]) if with_info else None
+    return (image_msg(left, encoding, st, FRAME_LEFT), image_msg(right, encoding, st, FRAME_RIGHT), infos)
+
+
+def disparity_array(msg: Any) -> np.ndarray:
+    """The float32 pixels of a 32FC1 Image or a DisparityImage's image (NaN kept), decoded independently."""
+    img = getattr(msg, "image", msg)
+    assert img.encoding == "32FC1", img.encoding
+    dtype = np.dtype(">f4" if img.is_bigendian else "<f4")
+    rows = np.frombuffer(bytes(img.data), np.uint8).reshape(img.height, img.step)[:, : img.width * 4]
+    return np.ascontiguousarray(rows).view(dtype).astype(np.float32)

@@ -1,0 +1,149 @@
+"""stereo_node in its own process over real DDS: outputs equal StereoPipeline's, fields, live parameters."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ros_harness import (BASELINE, FOCAL, FRAME_LEFT, FRAME_RIGHT, NodeProcess, Tester, disparity_array,
+                         motorcycle_pair, stereo_msgs_for, write_tiny_preset)
+
+DOMAIN_ID = 40
+H, W = 120, 160
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return write_tiny_preset(tmp_path_factory.mktemp("preset"))
+
+
+@pytest.fixture(scope="module")
+def tester():
+    t = Tester(DOMAIN_ID)
+    yield t
+    t.close()
+
+
+@pytest.fixture(scope="module")
+def node(tmp_path_factory, tiny, tester):
+    params = {"model": str(tiny), "threads": 1, "diagnostics_period": 0.2,
+              "publish": {"attention": True, "right": True, "depth": True, "points2": True},
+              "points2_attention_threshold": 0.5}
+    proc = NodeProcess(tmp_path_factory.mktemp("node"), params, DOMAIN_ID)
+    try:
+        tester.wait_ready(proc)
+        yield proc
+    finally:
+        code = proc.stop()
+        print(proc.log())
+        assert code in (0, -15), f"stereo_node exited with {code}"
+
+
+@pytest.fixture(scope="module")
+def pair():
+    return motorcycle_pair(H, W)
+
+
+@pytest.fixture(scope="module")
+def expected(tiny, pair):
+    torch.set_num_threads(1)
+    from lrcr_ros.pipeline import StereoPipeline
+
+    return StereoPipeline.from_model(str(tiny), threads=1)(pair[0], pair[1], channel_order="rgb")
+
+
+def send(tester, pair, sec, **kw):
+    left, right, infos = stereo_msgs_for(pair[0], pair[1], sec, **kw)
+    tester.publish(left, right, infos)
+    return sec * 1_000_000_000
+
+
+def valid_disparity(d: np.ndarray) -> np.ndarray:
+    """The DisparityImage convention: invalid (non-finite or negative) pixels are min_disparity - 1 = -1."""
+    return np.where(np.isfinite(d) & (d >= 0), d, -1.0).astype(np.float32)
+
+
+def test_disparity_matches_pipeline(node, tester, pair, expected):
+    stamp_ns = send(tester, pair, 100)
+    msg = tester.reply_to(stamp_ns)
+    assert msg.header.frame_id == FRAME_LEFT
+    assert msg.image.header.frame_id == FRAME_LEFT
+    assert (msg.image.encoding, msg.image.height, msg.image.width) == ("32FC1", H, W)
+    assert msg.f == pytest.approx(FOCAL)
+    assert msg.t == pytest.approx(BASELINE)
+    # tiny preset: 16 px searched at half resolution = 8 levels 0..7 -> 0..14 input pixels, sub-pixel 1/16
+    assert (msg.min_disparity, msg.max_disparity, msg.delta_d) == (0.0, 14.0, 1.0 / 16.0)
+    win = msg.valid_window
+    assert win.x_offset >= msg.max_disparity and win.x_offset + win.width <= W and win.width > 0
+    assert win.y_offset + win.height <= H and win.height > 0
+    disp = disparity_array(msg)
+    np.testing.assert_allclose(disp, valid_disparity(expected.disparity), atol=1e-4)
+    assert disp.std() > 0.5  # a real disparity map, not a constant
+
+    att = disparity_array(tester.reply_to(stamp_ns, "attention"))
+    assert att.shape == (H, W) and att.min() >= 0.0 and att.max() <= 1.0
+    np.testing.assert_allclose(att, expected.attention, atol=1e-5)
+    assert node.alive()
+
+
+def test_optional_outputs_consistent_with_disparity(node, tester, pair, expected):
+    stamp_ns = send(tester, pair, 101)
+    disp = disparity_array(tester.reply_to(stamp_ns))
+    att = disparity_array(tester.reply_to(stamp_ns, "attention"))
+
+    depth = disparity_array(tester.reply_to(stamp_ns, "depth"))
+    good = disp > 0
+    np.testing.assert_allclose(depth[good], FOCAL * BASELINE / disp[good], rtol=1e-5)
+    assert np.isnan(depth[~good]).all()
+
+    from lrcr_ros.ros.messages import cloud_array
+
+    cloud_msg = tester.reply_to(stamp_ns, "points2")
+    assert cloud_msg.header.frame_id == FRAME_LEFT and cloud_msg.is_dense
+    cloud = cloud_array(cloud_msg)
+    keep = good & (att <= 0.5)
+    assert 0 < keep.sum() < H * W
+    assert cloud.shape == (keep.sum(), 4)
+    v, u = np.nonzero(keep)  # row-major, the cloud's order
+    z = FOCAL * BASELINE / disp[keep]
+    cx, cy = (W - 1) / 2.0, (H - 1) / 2.0
+    np.testing.assert_allclose(cloud[:, 2], z, rtol=1e-5)
+    np.testing.assert_allclose(cloud[:, 0], (u - cx) * z / FOCAL, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(cloud[:, 1], (v - cy) * z / FOCAL, rtol=1e-4, atol=1e-6)
+    gray = pair[0].astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+    np.testing.assert_allclose(cloud[:, 3], gray[keep], atol=1e-3)
+
+    right = tester.reply_to(stamp_ns, "right/disparity")
+    assert right.header.frame_id == FRAME_RIGHT and right.f == pytest.approx(FOCAL)
+    np.testing.assert_allclose(disparity_array(right), valid_disparity(expected.disparity_right), atol=1e-4)
+    assert right.valid_window.x_offset + right.valid_window.width <= W - right.max_disparity
+    att_r = disparity_array(tester.reply_to(stamp_ns, "right/attention"))
+    np.testing.assert_allclose(att_r, expected.attention_right, atol=1e-5)
+
+
+def test_live_parameters_change_postprocessing(node, tester, tiny, pair):
+    results = tester.set_parameters("/stereo_node", {"postprocess.median": False})
+    assert results[0].successful, results[0].reason
+    stamp_ns = send(tester, pair, 102)
+    disp = disparity_array(tester.reply_to(stamp_ns))
+    from lrcr_ros.pipeline import StereoPipeline
+
+    pipe = StereoPipeline.from_model(str(tiny), threads=1)
+    pipe.set_postprocess(median=False)
+    unfiltered = pipe(pair[0], pair[1], channel_order="rgb", right_view=False).disparity
+    np.testing.assert_allclose(disp, valid_disparity(unfiltered), atol=1e-4)
+    pipe.set_postprocess(median=True)
+    filtered = pipe(pair[0], pair[1], channel_order="rgb", right_view=False).disparity
+    assert np.abs(filtered - unfiltered).max() > 0.5  # the switch visibly changed the output
+
+    rejected = tester.set_parameters("/stereo_node", {"steps": 99})
+    assert not rejected[0].successful
+    read_only = tester.set_parameters("/stereo_node", {"model": "default"})
+    assert not read_only[0].successful
+    restored = tester.set_parameters("/stereo_node", {"postprocess.median": True, "steps": 3})
+    assert all(r.successful for r in restored)
+    stamp_ns = send(tester, pair, 103)
+    np.testing.assert_allclose(disparity_array(tester.reply_to(stamp_ns)), valid_disparity(filtered), atol=1e-4)
+    assert tester.wait_for(lambda: tester.diagnostics and tester.diagnostics[-1].get("steps") == "3", 10,
+                           "steps=3 in diagnostics")
+    assert node.alive()
