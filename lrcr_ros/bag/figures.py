@@ -1,0 +1,112 @@
+"""PNG figures of a bag run (matplotlib, Agg backend): a montage of chosen frames and error per frame index."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class FigureFrame:
+    """What a montage row shows for one frame (arrays at the image's resolution)."""
+
+    index: int
+    left: np.ndarray
+    channel_order: str
+    disparity: np.ndarray
+    attention: np.ndarray | None
+    gt: np.ndarray | None = None
+    valid: np.ndarray | None = None
+    title: str = ""
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _display_rgb(img: np.ndarray, channel_order: str) -> np.ndarray:
+    x = np.asarray(img)
+    if x.ndim == 3 and x.shape[2] >= 3:
+        x = x[:, :, :3]
+        if channel_order == "bgr":
+            x = x[:, :, ::-1]
+    x = x.astype(np.float32)
+    hi = 65535.0 if img.dtype == np.uint16 else (255.0 if img.dtype == np.uint8 else max(float(x.max()), 1e-6))
+    return np.clip(x / hi, 0, 1)
+
+
+def pick_frames(spec: str | None, count: int) -> list[int]:
+    """Indices from ``"0,5,9"`` (negative counts from the end); default first, middle and last."""
+    if count <= 0:
+        return []
+    if spec:
+        out = []
+        for part in spec.split(","):
+            part = part.strip()
+            if part:
+                i = int(part)
+                i = i + count if i < 0 else i
+                if 0 <= i < count and i not in out:
+                    out.append(i)
+        return out
+    return sorted({0, count // 2, count - 1})
+
+
+def montage(frames: list[FigureFrame], path: Path, max_disparity: float) -> Path:
+    """One row per frame: left image, ground truth (if any), disparity, attention, |error| (if ground truth)."""
+    plt = _pyplot()
+    has_gt = any(f.gt is not None for f in frames)
+    cols = 5 if has_gt else 3
+    h, w = frames[0].disparity.shape
+    fig_w = 3.2 * cols
+    fig, axes = plt.subplots(len(frames), cols, figsize=(fig_w, fig_w / cols * h / w * len(frames) + 0.6),
+                             squeeze=False)
+    for row, f in zip(axes, frames):
+        panels = [("left image", _display_rgb(f.left, f.channel_order), None, None)]
+        disp = np.where(np.isfinite(f.disparity), f.disparity, np.nan)
+        if has_gt:
+            gt = None if f.gt is None else np.where(f.valid, f.gt, np.nan)
+            panels.append(("ground truth", gt, "magma", (0, max_disparity)))
+        panels.append(("disparity", disp, "magma", (0, max_disparity)))
+        panels.append(("attention", f.attention, "viridis", (0, 1)))
+        if has_gt:
+            err = None if f.gt is None else np.where(f.valid, np.abs(disp - f.gt), np.nan)
+            panels.append(("|error| px (0..5)", err, "inferno", (0, 5)))
+        for ax, (name, img, cmap, lim) in zip(row, panels):
+            ax.set_axis_off()
+            if img is None:
+                ax.text(0.5, 0.5, "n/a", ha="center", va="center", transform=ax.transAxes)
+                continue
+            if cmap is None:
+                ax.imshow(img)
+            else:
+                ax.imshow(np.ma.masked_invalid(img), cmap=cmap, vmin=lim[0], vmax=lim[1])
+            ax.set_title(name, fontsize=8)
+        row[0].text(-0.04, 0.5, f.title or f"frame {f.index}", rotation=90, ha="right", va="center",
+                    transform=row[0].transAxes, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def error_per_frame(indices: list[int], series: dict[str, list[float]], metric: str, path: Path) -> Path:
+    """A line per method of one metric (e.g. bad2) against frame index."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 3.2))
+    for label, values in series.items():
+        ax.plot(indices, values, marker="o", ms=3, label=label)
+    ax.set_xlabel("frame index")
+    ax.set_ylabel({"bad2": "> 2 px (%)", "epe": "EPE (px)", "bad3": "> 3 px (%)"}.get(metric, metric))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
