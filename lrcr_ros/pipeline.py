@@ -92,6 +92,23 @@ def unit_range(gray: np.ndarray) -> np.ndarray:
     return (gray - lo) / (hi - lo) if hi > lo else np.zeros_like(gray)
 
 
+def working_images(left: np.ndarray, right: np.ndarray, scale: float, channel_order: str = "rgb"
+                   ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Standardised float32 gray images at the working resolution, and [0, 1] guides at the input resolution.
+
+    The one preprocessing path shared by inference and training: gray, area-resized by ``scale``, per-image
+    standardised.
+    """
+    gl, gr = to_gray(left, channel_order), to_gray(right, channel_order)
+    guides = (unit_range(gl), unit_range(gr))
+    if scale != 1.0:
+        h, w = gl.shape
+        size = (max(12, round(w * scale)), max(12, round(h * scale)))
+        gl = cv2.resize(gl, size, interpolation=cv2.INTER_AREA)
+        gr = cv2.resize(gr, size, interpolation=cv2.INTER_AREA)
+    return standardise(gl), standardise(gr), guides
+
+
 class StereoPipeline:
     """Stereo pair -> left (and right) disparity, attention maps, per-step results and timings.
 
@@ -163,16 +180,9 @@ class StereoPipeline:
                 ) -> tuple[Tensor, Tensor, tuple[np.ndarray, np.ndarray]]:
         """Validate, convert to standardised gray at the working resolution; also return full-res guides."""
         validate_pair(left, right)
-        gl, gr = to_gray(left, channel_order), to_gray(right, channel_order)
-        guides = (unit_range(gl), unit_range(gr))
-        s = float(self.preset.scale)
-        if s != 1.0:
-            h, w = gl.shape
-            size = (max(12, round(w * s)), max(12, round(h * s)))
-            gl = cv2.resize(gl, size, interpolation=cv2.INTER_AREA)
-            gr = cv2.resize(gr, size, interpolation=cv2.INTER_AREA)
-        tl = torch.from_numpy(standardise(gl))[None, None].to(self.device)
-        tr = torch.from_numpy(standardise(gr))[None, None].to(self.device)
+        gl, gr, guides = working_images(left, right, float(self.preset.scale), channel_order)
+        tl = torch.from_numpy(gl)[None, None].to(self.device)
+        tr = torch.from_numpy(gr)[None, None].to(self.device)
         return tl, tr, guides
 
     @torch.no_grad()
@@ -221,12 +231,11 @@ class StereoPipeline:
         results = []
         for k in range(out.steps_run):
             d_l, d_r = out.disp_left[k], out.disp_right[k]
+            if pp.subpixel:  # parabola around the winner of the step's cost tensor replaces the soft read-out
+                c_l, c_r = out.costs_left[k], out.costs_right[k]
+                d_l = parabola_subpixel(c_l, winner_takes_all(c_l))
+                d_r = parabola_subpixel(c_r, winner_takes_all(c_r))
             results.append((d_l, d_r, out.attention_left[k], out.attention_right[k]))
-        if pp.subpixel:  # parabola around the winner of the final cost tensor replaces the soft read-out
-            assert out.cost_left is not None and out.cost_right is not None
-            d_l = parabola_subpixel(out.cost_left, winner_takes_all(out.cost_left))
-            d_r = parabola_subpixel(out.cost_right, winner_takes_all(out.cost_right))
-            results[-1] = (d_l, d_r, results[-1][2], results[-1][3])
         return results
 
     def _finish(self, step: tuple[Tensor, ...], size: tuple[int, int], guides: tuple[np.ndarray, np.ndarray],

@@ -38,6 +38,7 @@ class LRCRConfig:
     local_radius: int = 2
     early_exit: float | None = None
     cost_scale_init: float = 10.0
+    normalize_input: bool = False  # subtract each pixel's minimum cost, so the input is relative costs >= 0
 
     def __post_init__(self) -> None:
         d = self.num_disparities
@@ -74,12 +75,21 @@ class LRCROutput:
     disp_right: list[Tensor] = field(default_factory=list)
     attention_left: list[Tensor] = field(default_factory=list)
     attention_right: list[Tensor] = field(default_factory=list)
-    cost_left: Tensor | None = None
-    cost_right: Tensor | None = None
+    costs_left: list[Tensor] = field(default_factory=list)
+    costs_right: list[Tensor] = field(default_factory=list)
 
     @property
     def steps_run(self) -> int:
         return len(self.disp_left)
+
+    @property
+    def cost_left(self) -> Tensor:
+        """The final step's cost tensor of the left view."""
+        return self.costs_left[-1]
+
+    @property
+    def cost_right(self) -> Tensor:
+        return self.costs_right[-1]
 
 
 class ViewNetwork(nn.Module):
@@ -170,6 +180,9 @@ class LRCR(nn.Module):
         if cost_left.shape != cost_right.shape or cost_left.shape[1] != cfg.num_disparities:
             raise ValueError(f"cost volumes must both be (B, {cfg.num_disparities}, H, W); got "
                              f"{tuple(cost_left.shape)} and {tuple(cost_right.shape)}")
+        if cfg.normalize_input:
+            cost_left = cost_left - cost_left.min(dim=1, keepdim=True).values
+            cost_right = cost_right - cost_right.min(dim=1, keepdim=True).values
         b, _, h, w = cost_left.shape
         err_l = cost_left.new_zeros((b, 1, h, w))
         err_r = cost_left.new_zeros((b, 1, h, w))
@@ -183,9 +196,10 @@ class LRCR(nn.Module):
             out.disp_right.append(d_r)
             out.attention_left.append(err_l)
             out.attention_right.append(err_r)
-            out.cost_left, out.cost_right = c_l, c_r
-            if early_exit is not None and cfg.variant != "wo_comp" and (
-                    float(err_l.mean()) < early_exit and float(err_r.mean()) < early_exit):
+            out.costs_left.append(c_l)
+            out.costs_right.append(c_r)
+            if early_exit is not None and early_exit > 0 and cfg.variant != "wo_comp" and (
+                    float(err_l.detach().mean()) < early_exit and float(err_r.detach().mean()) < early_exit):
                 break
         if cfg.variant in ("wo_comp", "nonrecurrent"):
             # nothing is fed back, but the published attention still says where the views disagree

@@ -1,0 +1,17 @@
+# Stage 2 of the shipped default: from stage 1's weights, T = 5, all ConvLSTM weights and the comparative
+# branch trained; L1 at every step, both views.
+stage: lrcr_stage2
+preset: lrcr_cpu
+name: default
+output: runs/default/stage2_full
+init_from: runs/default/stage1/last.pt
+variant: full
+steps: 5
+epochs: 2
+batch_size: 2
+optimizer: adam
+lr: 0.0005
+seed: 0
+threads: 2
+real_validation: true
+data: {train_samples: 160, val_samples: 16, height: 96, width: 192, seed: 202}

@@ -1,0 +1,17 @@
+# The "non-recurrent" ablation with the same budget as the others: stage 1's model trained on for the same
+# number of stage-2 epochs and pairs, still with T = 1.
+stage: lrcr_stage2
+preset: lrcr_cpu
+name: lrcr_nonrecurrent
+output: runs/default/stage2_nonrecurrent
+init_from: runs/default/stage1/last.pt
+variant: nonrecurrent
+steps: 1
+epochs: 2
+batch_size: 2
+optimizer: adam
+lr: 0.0005
+seed: 0
+threads: 2
+real_validation: true
+data: {train_samples: 160, val_samples: 16, height: 96, width: 192, seed: 202}

@@ -1,0 +1,16 @@
+# Stage 2 of the "w/o atten" ablation: as default_stage2.yaml with the error map replaced by 1 - exp(-|D - D'|).
+stage: lrcr_stage2
+preset: lrcr_cpu
+name: lrcr_wo_atten
+output: runs/default/stage2_wo_atten
+init_from: runs/default/stage1/last.pt
+variant: wo_atten
+steps: 5
+epochs: 2
+batch_size: 2
+optimizer: adam
+lr: 0.0005
+seed: 0
+threads: 2
+real_validation: true
+data: {train_samples: 160, val_samples: 16, height: 96, width: 192, seed: 202}

@@ -1,0 +1,16 @@
+# Stage 2 of the "w/o comp" ablation: as default_stage2.yaml, each view alone (no error map fed back).
+stage: lrcr_stage2
+preset: lrcr_cpu
+name: lrcr_wo_comp
+output: runs/default/stage2_wo_comp
+init_from: runs/default/stage1/last.pt
+variant: wo_comp
+steps: 5
+epochs: 2
+batch_size: 2
+optimizer: adam
+lr: 0.0005
+seed: 0
+threads: 2
+real_validation: true
+data: {train_samples: 160, val_samples: 16, height: 96, width: 192, seed: 202}

@@ -1,0 +1,174 @@
+"""``evaluate``: the paper's Table 1 (WTA, non-recurrent, w/o comp, w/o atten, LRCR at t = 1..5, and
+StereoSGBM) on a dataset, with Markdown / JSON output and figures."""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from .metrics import pooled_metrics
+from .sgbm import sgbm_disparity
+from .table import PAPER_ROWS, ResultRow, TableRow, markdown_table
+
+SYNTHETIC_TEST_SEED = 1_000_000_000  # the synthetic test split: never among the training seeds
+DATASETS = ("motorcycle", "synthetic", "kitti2015", "middlebury2014", "sceneflow")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--dataset", default="motorcycle", choices=DATASETS,
+                   help="evaluation set (motorcycle: the Middlebury pair in scikit-image)")
+    p.add_argument("--root", help="dataset folder (kitti2015, middlebury2014, sceneflow)")
+    p.add_argument("--frames", type=int, help="evaluate the first N frames only")
+    p.add_argument("--synthetic-size", default="240x320", help="HxW of synthetic test pairs")
+    p.add_argument("--rows", nargs="*", help="subset of rows by model name (default: the paper's rows)")
+    p.add_argument("--steps", type=int, default=5, help="recurrent steps for the recurrent rows")
+    p.add_argument("--mask", choices=("all", "noc"), default="all",
+                   help="all: every pixel with ground truth; noc: non-occluded ones (where the set has them)")
+    p.add_argument("--benchmark", help="benchmark.json to join latencies with accuracies (accuracy-latency plot)")
+    p.add_argument("--figure-frame", type=int, default=0, help="frame shown in the per-step figure")
+    p.add_argument("--output", default="out/evaluate", help="folder for table1.md/.json and figures")
+    p.add_argument("--threads", type=int, help="torch CPU threads")
+
+
+def load_frames(dataset: str, root: str | None, frames: int | None, synthetic_size: str) -> list:
+    """The evaluation samples (StereoSample) of a set; synthetic uses the held-out test seeds."""
+    n = frames
+    if dataset == "synthetic":
+        from ..data.synthetic import SyntheticConfig, generate_pair
+
+        try:
+            h, w = (int(v) for v in synthetic_size.lower().split("x"))
+        except ValueError:
+            raise InputError(f"--synthetic-size must look like 240x320, not {synthetic_size!r}") from None
+        cfg = SyntheticConfig(height=h, width=w, max_disparity=64)
+        return [generate_pair(SYNTHETIC_TEST_SEED + i, cfg) for i in range(n or 20)]
+    from ..data.datasets import open_dataset
+
+    ds = open_dataset(dataset, root)
+    count = len(ds) if n is None else min(n, len(ds))
+    return [ds[i] for i in range(count)]
+
+
+def _mask(sample, which: str) -> np.ndarray:
+    if which == "noc" and sample.valid_noc is not None:
+        return sample.valid_noc
+    if sample.valid is None:
+        raise InputError(f"frame {sample.name!r} has no ground truth to evaluate against")
+    return sample.valid
+
+
+def evaluate_row(row: TableRow, frames: list, steps: int, mask: str, d1: bool
+                 ) -> tuple[list[ResultRow], dict]:
+    """Pooled metrics of one method (per step when recurrent) and what the figures need of the first frame."""
+    from ..pipeline import StereoPipeline
+
+    pipe = StereoPipeline.from_model(row.model)
+    per_step: dict[int, list] = {}
+    times, keep = [], {}
+    for i, s in enumerate(frames):
+        t0 = time.perf_counter()
+        res = pipe(s.left, s.right, keep_steps=row.recurrent, right_view=False,
+                   steps=steps if row.recurrent else None)
+        times.append((time.perf_counter() - t0) * 1000.0)
+        gt, valid = s.disparity, _mask(s, mask)
+        preds = [st.disparity for st in res.steps] if row.recurrent else [res.disparity]
+        for k, pred in enumerate(preds, start=1):
+            per_step.setdefault(k, []).append((pred, gt, valid))
+        if i == 0:
+            keep = {"disparities": preds, "attentions": [st.attention for st in res.steps] or [res.attention]}
+    ms = float(np.mean(times))
+    out = [ResultRow(row.label, row.model, k if row.recurrent else None, pooled_metrics(v, d1), ms)
+           for k, v in sorted(per_step.items())]
+    return out, keep
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from .figures import plot_accuracy_latency, plot_error_vs_step, plot_steps_figure
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    out_dir = Path(args.output)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    frames = load_frames(args.dataset, args.root, args.frames, args.synthetic_size)
+    if not frames:
+        raise InputError(f"dataset {args.dataset} has no frames")
+    d1 = args.dataset == "kitti2015"
+    rows = [r for r in PAPER_ROWS if not args.rows or r.model in args.rows]
+    results: list[ResultRow] = []
+    skipped: list[str] = []
+    first_frame: dict[str, dict] = {}
+    for row in rows:
+        try:
+            res, keep = evaluate_row(row, frames, args.steps, args.mask, d1)
+        except InputError as exc:
+            skipped.append(f"{row.label} ({row.model}): {exc}")
+            continue
+        results += res
+        first_frame[row.model] = keep
+        print(f"{row.label}: " + ", ".join(f"t={r.step} bad2 {r.metrics['bad2']:.2f}" if r.step else
+                                           f"bad2 {r.metrics['bad2']:.2f} EPE {r.metrics['epe']:.2f}"
+                                           for r in res), flush=True)
+    max_disp = 64
+    sgbm_preds, sgbm_ms = [], []
+    for s in frames:
+        t0 = time.perf_counter()
+        sgbm_preds.append((sgbm_disparity(s.left, s.right, s.max_disparity or max_disp), s.disparity,
+                           _mask(s, args.mask)))
+        sgbm_ms.append((time.perf_counter() - t0) * 1000.0)
+    results.append(ResultRow("OpenCV StereoSGBM (3-way, block 5, holes filled from the left)", "sgbm", None,
+                             pooled_metrics(sgbm_preds, d1), float(np.mean(sgbm_ms))))
+    mask_text = ("all pixels with finite ground truth" if args.mask == "all" else "non-occluded pixels") + \
+        f", {args.dataset} ({len(frames)} frame{'s' if len(frames) != 1 else ''}), at the input resolution; " \
+        "predictions are dense (no holes)"
+    md = f"# Table 1 on {args.dataset}\n\n" + markdown_table(results, d1, mask_text)
+    if skipped:
+        md += "\nSkipped rows: " + "; ".join(skipped) + "\n"
+    (out_dir / "table1.md").write_text(md)
+    (out_dir / "table1.json").write_text(json.dumps({
+        "dataset": args.dataset, "frames": len(frames), "mask": mask_text, "skipped": skipped,
+        "rows": [{"label": r.label, "model": r.model, "step": r.step, "ms": r.ms, **r.metrics} for r in results]},
+        indent=2))
+    series = {r.label: [] for r in rows if r.recurrent}
+    flat = {}
+    for r in results:
+        if r.step is not None and r.label in series:
+            series[r.label].append((r.step, r.metrics["bad2"], r.metrics["epe"]))
+        elif r.step is None:
+            flat[r.label] = (r.metrics["bad2"], r.metrics["epe"])
+    plot_error_vs_step({k: v for k, v in series.items() if v}, flat, out_dir / "error_vs_step.png",
+                       f"{args.dataset}: error against recurrent step")
+    fig_model = "default" if "default" in first_frame else next(iter(first_frame), None)
+    if fig_model is not None:
+        idx = min(args.figure_frame, len(frames) - 1)
+        s = frames[idx]
+        keep = first_frame[fig_model]
+        if idx != 0:  # recompute for the chosen frame
+            from ..pipeline import StereoPipeline
+
+            res = StereoPipeline.from_model(fig_model)(s.left, s.right, keep_steps=True, right_view=False,
+                                                      steps=args.steps)
+            keep = {"disparities": [st.disparity for st in res.steps], "attentions": [st.attention for st in res.steps]}
+        plot_steps_figure(s.left, keep["disparities"], keep["attentions"], s.disparity, _mask(s, args.mask),
+                          s.max_disparity or max_disp, out_dir / "figure4_steps.png",
+                          f"{fig_model} on {s.name or args.dataset}")
+    if args.benchmark:
+        bench = json.loads(Path(args.benchmark).read_text())
+        lat = {e["preset"]: e["median_ms"] / 1000.0 for e in bench.get("results", [])
+               if e.get("size") == "640x480" and "preset" in e}
+        finals = {}
+        for r in results:
+            finals[r.model] = r.metrics["bad2"]  # the last step of a recurrent row wins
+        pts = [(m, lat[m], b) for m, b in finals.items() if m in lat]
+        if "sgbm" in finals and bench.get("sgbm_640x480_ms"):
+            pts.append(("sgbm", bench["sgbm_640x480_ms"] / 1000.0, finals["sgbm"]))
+        if pts:
+            plot_accuracy_latency(pts, out_dir / "accuracy_latency.png", "accuracy against latency")
+    print(md)
+    print(f"wrote {out_dir / 'table1.md'}, {out_dir / 'table1.json'} and figures in {out_dir}")
+    return 0

@@ -1,0 +1,92 @@
+"""Training configuration (YAML under ``config/train``): what to train, on what data, for how long."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..errors import InputError
+
+STAGES = ("cost_net", "lrcr_stage1", "lrcr_stage2")
+
+
+@dataclass
+class DataConfig:
+    """Synthetic training data: ``train_samples`` pairs of ``height`` x ``width`` at the input resolution."""
+
+    train_samples: int = 256
+    val_samples: int = 16
+    height: int = 128
+    width: int = 256
+    seed: int = 1
+    val_seed: int = 1_000_003
+    synthetic: dict[str, Any] = field(default_factory=dict)  # extra SyntheticConfig fields
+    vertical_jitter: float = 0.5  # max |dy| (px) of a random sub-pixel vertical shift of the right image
+    refresh_every: int = 0  # epochs between regenerating the training set with new seeds (0: never)
+
+
+@dataclass
+class TrainConfig:
+    """One training run. ``preset`` is the model being trained (a preset name or file, or an inline mapping)."""
+
+    stage: str = "lrcr_stage1"
+    preset: Any = "default"
+    name: str = "run"
+    output: str = "runs/run"
+    init_from: str | None = None  # checkpoint to start from (stage 2 starts from stage 1)
+    steps: int = 1  # recurrent steps while training (stage 1: 1, stage 2: 5)
+    variant: str | None = None  # override the preset's LRCR variant (ablations)
+    epochs: int = 10
+    batch_size: int = 4
+    optimizer: str = "adam"  # adam | sgd (the paper: SGD, lr 0.01, /10 every few epochs)
+    lr: float = 1e-3
+    lr_step_epochs: int = 0  # divide lr by lr_gamma every this many epochs (0: constant)
+    lr_gamma: float = 0.1
+    weight_decay: float = 0.0
+    grad_clip: float = 1.0
+    seed: int = 0
+    device: str = "cpu"
+    amp: bool = False  # bf16 autocast on CUDA
+    threads: int | None = None
+    val_every: int = 1  # epochs
+    checkpoint_every: int = 1  # epochs
+    real_validation: bool = True  # log metrics on the Motorcycle pair (monitoring only, never trained on)
+    data: DataConfig = field(default_factory=DataConfig)
+    # cost-network patch training
+    patches_per_batch: int = 256
+    hinge_margin: float = 0.2
+    bce_weight: float = 0.8
+    hinge_weight: float = 0.2
+    debug_dump_rank_weights: bool = False  # distributed test: every rank saves its final weights
+
+    def __post_init__(self) -> None:
+        if self.stage not in STAGES:
+            raise InputError(f"stage must be one of {', '.join(STAGES)}, not {self.stage!r}")
+        if isinstance(self.data, dict):
+            unknown = sorted(set(self.data) - set(DataConfig.__dataclass_fields__))
+            if unknown:
+                raise InputError(f"unknown data settings: {', '.join(unknown)}")
+            self.data = DataConfig(**self.data)
+        if self.optimizer not in ("adam", "sgd"):
+            raise InputError(f"optimizer must be adam or sgd, not {self.optimizer!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def load_train_config(path: str | Path, overrides: dict[str, Any] | None = None) -> TrainConfig:
+    """Read a YAML training config; ``overrides`` (e.g. from the command line) replace top-level keys."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"no such training config: {path}")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise InputError(f"training config {path} is not valid YAML: {exc}") from None
+    data.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    unknown = sorted(set(data) - set(TrainConfig.__dataclass_fields__))
+    if unknown:
+        raise InputError(f"{path}: unknown training settings {', '.join(unknown)}")
+    return TrainConfig(**data)

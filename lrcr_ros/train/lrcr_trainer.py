@@ -1,0 +1,247 @@
+"""The LRCR's two training stages (SPEC section 2): stage 1 non-recurrent (T = 1), stage 2 from stage 1, T = 5.
+
+L1 over labelled pixels at every step for both views. The cost network (and aggregation) is frozen: its
+volumes are computed once per synthetic pair (:mod:`.volumes`). Checkpoints every epoch (``last.pt`` is a
+loadable model; ``resume.pt`` adds the optimiser and RNG state), a CSV log, a plot of the curves, fixed seeds,
+DistributedDataParallel under torchrun.
+"""
+from __future__ import annotations
+
+import json
+import random
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+from torch.nn.parallel import DistributedDataParallel
+
+from ..checkpoint import read_checkpoint, write_checkpoint
+from ..errors import InputError
+from ..model.lrcr import LRCR, LRCROutput
+from ..model.stereo_model import StereoModel
+from ..presets import Preset, resolve_model
+from .config import TrainConfig
+from .distributed import DistInfo, init_distributed, mean_across_ranks, shutdown_distributed
+from .log import CSVLog, plot_curves
+from .volumes import VolumeBatch, VolumeSet
+
+LOG_COLUMNS = ["iteration", "epoch", "lr", "loss", "loss_first", "loss_last", "val_epe", "val_bad2",
+               "val_epe_first", "val_bad2_first", "real_epe", "real_bad2", "seconds"]
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def masked_l1(pred: Tensor, gt: Tensor, valid: Tensor) -> Tensor:
+    """Mean |pred - gt| over labelled pixels (equation (3)); 0 if a batch has none."""
+    n = valid.sum()
+    return (pred - gt).abs().mul(valid).sum() / n.clamp_min(1)
+
+
+def step_losses(out: LRCROutput, batch: VolumeBatch) -> list[Tensor]:
+    """Per recurrent step: the mean of the left and right views' L1 losses."""
+    return [0.5 * (masked_l1(dl, batch.gt_l, batch.valid_l) + masked_l1(dr, batch.gt_r, batch.valid_r))
+            for dl, dr in zip(out.disp_left, out.disp_right)]
+
+
+def training_preset(cfg: TrainConfig) -> Preset:
+    """The preset being trained: the configured one with the run's name, variant and step count."""
+    if isinstance(cfg.preset, dict):
+        preset = Preset.from_dict({"name": cfg.name, **cfg.preset}, source="<train config>")
+    else:
+        preset = resolve_model(str(cfg.preset))
+    if preset.method != "lrcr":
+        raise InputError(f"preset {preset.name!r} has method {preset.method!r}; LRCR training needs method lrcr")
+    lrcr = dict(preset.lrcr)
+    if cfg.variant:
+        lrcr["variant"] = cfg.variant
+    lrcr["steps"] = cfg.steps  # the checkpoint's default number of steps is the one it was trained with
+    return replace(preset, name=cfg.name, lrcr=lrcr, weights=None)
+
+
+def make_samples(cfg: TrainConfig, preset: Preset, n: int, seed: int, rank: int = 0):
+    """Synthetic pairs with ground truth for both views, sized by the config, seeded per rank."""
+    from ..data.synthetic import SyntheticConfig, generate_pair
+
+    syn = SyntheticConfig(height=cfg.data.height, width=cfg.data.width, max_disparity=int(preset.max_disparity),
+                          **cfg.data.synthetic)
+    base = seed * 7919 + rank * 1_000_000
+    return (generate_pair(base + i, syn) for i in range(n))
+
+
+def evaluate_volumes(lrcr: LRCR, data: VolumeSet, steps: int, batch_size: int = 4) -> dict[str, list[float]]:
+    """EPE and bad-2 (working-resolution pixels, left view, labelled pixels) after each step, pooled."""
+    was_training = lrcr.training
+    lrcr.eval()
+    sums = None
+    with torch.no_grad():
+        for start in range(0, len(data), batch_size):
+            batch = data.batch(list(range(start, min(len(data), start + batch_size))))
+            out = lrcr(batch.vol_l, batch.vol_r, steps=steps, early_exit=-1.0)
+            rows = []
+            for d in out.disp_left:
+                err = (d - batch.gt_l).abs()[batch.valid_l]
+                rows.append((float(err.sum()), float((err > 2).sum()), int(err.numel())))
+            sums = rows if sums is None else [tuple(a + b for a, b in zip(r, s)) for r, s in zip(rows, sums)]
+    lrcr.train(was_training)
+    assert sums is not None
+    return {"epe": [s[0] / max(1, s[2]) for s in sums], "bad2": [100.0 * s[1] / max(1, s[2]) for s in sums]}
+
+
+def real_validation(model: StereoModel, preset: Preset, steps: int) -> dict[str, float]:
+    """Metrics on the Motorcycle pair through the full pipeline: monitoring only, never used for training."""
+    from ..eval.metrics import disparity_metrics
+    from ..pipeline import StereoPipeline
+    import skimage.data
+
+    left, right, gt = skimage.data.stereo_motorcycle()
+    was_training = model.training
+    model.eval()
+    pipe = StereoPipeline(preset, model, device=str(next(model.parameters()).device))
+    pipe.set_steps(steps)
+    pipe.early_exit = None
+    result = pipe(left, right, right_view=False)
+    model.train(was_training)
+    model.cost_net.eval()
+    return disparity_metrics(result.disparity, gt, np.isfinite(gt))
+
+
+def _unwrap(module: torch.nn.Module) -> LRCR:
+    return module.module if isinstance(module, DistributedDataParallel) else module  # type: ignore[return-value]
+
+
+def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
+    """Run stage 1 or stage 2; returns the path of the final checkpoint (``<output>/last.pt``)."""
+    info: DistInfo = init_distributed(cfg.device)
+    seed_everything(cfg.seed)  # same initial weights on every rank
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    device = torch.device(cfg.device if not cfg.device.startswith("cuda") else f"cuda:{info.local_rank}")
+    out_dir = Path(cfg.output)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    preset = training_preset(cfg)
+    model = StereoModel(preset).to(device)
+    model.cost_net.requires_grad_(False)
+    model.cost_net.eval()
+    assert model.lrcr is not None
+    if cfg.init_from:
+        ckpt = read_checkpoint(cfg.init_from)
+        # the comparative branch may be absent on either side (stage 1 never uses it; ablations have none)
+        missing, unexpected = model.lrcr.load_state_dict(ckpt["lrcr"], strict=False)
+        if any(not k.startswith("comparative") for k in [*missing, *unexpected]):
+            raise InputError(f"{cfg.init_from} does not match this LRCR (missing {missing}, unexpected {unexpected})")
+    lrcr: torch.nn.Module = model.lrcr
+    if info.enabled:
+        lrcr = DistributedDataParallel(model.lrcr, find_unused_parameters=True,
+                                       device_ids=[info.local_rank] if device.type == "cuda" else None)
+    params = [p for p in model.lrcr.parameters() if p.requires_grad]
+    opt: torch.optim.Optimizer
+    if cfg.optimizer == "sgd":
+        opt = torch.optim.SGD(params, lr=cfg.lr, momentum=0.9, weight_decay=cfg.weight_decay)
+    else:
+        opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.StepLR(opt, cfg.lr_step_epochs or 10**9, cfg.lr_gamma)
+    start_epoch, iteration = 0, 0
+    resume_path = out_dir / "resume.pt"
+    if resume_path.exists():
+        state = torch.load(resume_path, map_location="cpu", weights_only=False)
+        model.lrcr.load_state_dict(state["lrcr"])
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        start_epoch, iteration = int(state["epoch"]), int(state["iteration"])
+        if info.is_main:
+            print(f"resuming {cfg.name} from epoch {start_epoch} (iteration {iteration})", flush=True)
+    if info.is_main:
+        (out_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2, default=str))
+    log = CSVLog(out_dir / "log.csv", LOG_COLUMNS) if info.is_main else None
+
+    per_rank = max(cfg.batch_size, cfg.data.train_samples // info.world_size)
+    t_build = time.perf_counter()
+    generation = start_epoch // cfg.data.refresh_every if cfg.data.refresh_every else 0
+    train_set = VolumeSet.build(model, make_samples(cfg, preset, per_rank, cfg.data.seed + generation, info.rank),
+                                cfg.data.vertical_jitter, cfg.seed + info.rank, progress and info.is_main)
+    val_set = VolumeSet.build(model, make_samples(cfg, preset, cfg.data.val_samples, cfg.data.val_seed),
+                              0.0, cfg.seed) if info.is_main and cfg.data.val_samples else None
+    if info.is_main:
+        print(f"{cfg.name}: {len(train_set)} training pairs per rank x {info.world_size} rank(s), "
+              f"volumes built in {time.perf_counter() - t_build:.0f} s", flush=True)
+    rng = np.random.default_rng(cfg.seed * 31 + info.rank + 7 * start_epoch)
+    steps = cfg.steps
+    use_amp = cfg.amp and device.type == "cuda"
+    t0 = time.perf_counter()
+    for epoch in range(start_epoch, cfg.epochs):
+        if cfg.data.refresh_every and epoch > start_epoch and epoch % cfg.data.refresh_every == 0:
+            generation = epoch // cfg.data.refresh_every
+            train_set = VolumeSet.build(
+                model, make_samples(cfg, preset, per_rank, cfg.data.seed + generation, info.rank),
+                cfg.data.vertical_jitter, cfg.seed + info.rank + generation)
+        lrcr.train()
+        batches = list(train_set.batches(cfg.batch_size, rng))
+        bar = batches
+        if progress and info.is_main:
+            from tqdm import tqdm
+
+            bar = tqdm(batches, desc=f"{cfg.name} epoch {epoch + 1}/{cfg.epochs}", unit="batch", leave=False)
+        for batch in bar:
+            batch = batch.to(device)
+            with torch.autocast(device_type="cuda", dtype=torch.bfloat16, enabled=use_amp):
+                out = lrcr(batch.vol_l, batch.vol_r, steps=steps, early_exit=-1.0)
+                losses = step_losses(out, batch)
+                loss = torch.stack(losses).mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if cfg.grad_clip:
+                torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            opt.step()
+            iteration += 1
+            loss_v = mean_across_ranks(float(loss), info)
+            if log is not None:
+                log.write({"iteration": iteration, "epoch": epoch + 1, "lr": opt.param_groups[0]["lr"],
+                           "loss": loss_v, "loss_first": float(losses[0]), "loss_last": float(losses[-1]),
+                           "seconds": time.perf_counter() - t0})
+                if hasattr(bar, "set_postfix"):
+                    bar.set_postfix(loss=f"{loss_v:.3f}")
+        sched.step()
+        if info.is_main:
+            row: dict = {"iteration": iteration, "epoch": epoch + 1, "lr": opt.param_groups[0]["lr"],
+                         "seconds": time.perf_counter() - t0}
+            last_epoch = epoch + 1 == cfg.epochs
+            if val_set is not None and ((epoch + 1) % cfg.val_every == 0 or last_epoch):
+                val = evaluate_volumes(model.lrcr, val_set, steps)
+                row.update(val_epe=val["epe"][-1], val_bad2=val["bad2"][-1], val_epe_first=val["epe"][0],
+                           val_bad2_first=val["bad2"][0])
+                if cfg.real_validation:
+                    real = real_validation(model, preset, steps)
+                    row.update(real_epe=real["epe"], real_bad2=real["bad2"])
+                print(f"{cfg.name} epoch {epoch + 1}: " + ", ".join(
+                    f"{k} {v:.3f}" for k, v in row.items() if k.startswith(("val", "real"))), flush=True)
+            assert log is not None
+            log.write(row)
+            if (epoch + 1) % cfg.checkpoint_every == 0 or last_epoch:
+                save_checkpoints(out_dir, model, preset, cfg, opt, sched, epoch + 1, iteration)
+                plot_curves(out_dir / "log.csv", out_dir / "curves.png", cfg.name)
+    if cfg.debug_dump_rank_weights:
+        torch.save(model.lrcr.state_dict(), out_dir / f"rank{info.rank}_weights.pt")
+    shutdown_distributed(info)
+    return out_dir / "last.pt"
+
+
+def save_checkpoints(out_dir: Path, model: StereoModel, preset: Preset, cfg: TrainConfig, opt, sched,
+                     epoch: int, iteration: int) -> None:
+    """``last.pt`` (a loadable model, cost network included) and ``resume.pt`` (optimiser and schedule too)."""
+    assert model.lrcr is not None
+    meta = {"epoch": epoch, "iteration": iteration, "stage": cfg.stage, "steps": cfg.steps,
+            "seed": cfg.seed, "train_config": cfg.to_dict()}
+    write_checkpoint(out_dir / "last.pt", preset.to_dict(), model.cost_net.state_dict(), model.lrcr.state_dict(),
+                     meta)
+    tmp = out_dir / "resume.pt.tmp"
+    torch.save({"lrcr": model.lrcr.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                "epoch": epoch, "iteration": iteration}, tmp)
+    tmp.replace(out_dir / "resume.pt")
+

@@ -1,0 +1,121 @@
+"""Training sets for the LRCR: cost volumes of the frozen cost network (and aggregation) with ground truth.
+
+The cost network is fixed while the LRCR trains, so each synthetic pair is turned into its two cost volumes
+once (through the same preprocessing as inference) and kept in memory as float16; batches are drawn from that
+cache with a left-right flip augmentation (a horizontally flipped right volume is a left volume of the mirrored
+pair, so flipping swaps the views).
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+from torch import Tensor
+
+from ..data.sample import StereoSample
+from ..model.stereo_model import StereoModel
+from ..pipeline import working_images
+
+
+@dataclass
+class VolumeBatch:
+    """(B, D, h, w) volumes and (B, 1, h, w) ground truth and masks at the working resolution."""
+
+    vol_l: Tensor
+    vol_r: Tensor
+    gt_l: Tensor
+    gt_r: Tensor
+    valid_l: Tensor
+    valid_r: Tensor
+
+    def to(self, device: torch.device | str) -> "VolumeBatch":
+        return VolumeBatch(*(t.to(device) for t in (self.vol_l, self.vol_r, self.gt_l, self.gt_r, self.valid_l,
+                                                    self.valid_r)))
+
+
+def jitter_vertically(image: np.ndarray, dy: float) -> np.ndarray:
+    """Shift an image by ``dy`` pixels vertically (sub-pixel, bilinear, border replicated)."""
+    h, w = image.shape[:2]
+    m = np.float32([[1, 0, 0], [0, 1, dy]])
+    return cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def ground_truth_at(disp: np.ndarray, valid: np.ndarray, size: tuple[int, int], scale: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Ground truth resized to the working (h, w): nearest neighbour (no blending across edges), times ``scale``."""
+    h, w = size
+    if disp.shape == (h, w):
+        return disp.astype(np.float32), valid.astype(bool)
+    d = cv2.resize(disp.astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST) * scale
+    v = cv2.resize(valid.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
+    return d, v
+
+
+@torch.no_grad()
+def sample_volumes(model: StereoModel, sample: StereoSample, jitter: float, rng: np.random.Generator
+                   ) -> tuple[Tensor, ...]:
+    """One sample -> (vol_l, vol_r, gt_l, gt_r, valid_l, valid_r) at the working resolution."""
+    if sample.disparity is None or sample.disparity_right is None:
+        raise ValueError(f"sample {sample.name!r} lacks left or right ground truth; LRCR training needs both")
+    right = sample.right
+    if jitter > 0:
+        right = jitter_vertically(right, float(rng.uniform(-jitter, jitter)))
+    scale = float(model.preset.scale)
+    gl, gr, _ = working_images(sample.left, right, scale)
+    device = next(model.cost_net.parameters()).device
+    tl = torch.from_numpy(gl)[None, None].to(device)
+    tr = torch.from_numpy(gr)[None, None].to(device)
+    vol_l, vol_r = model.volumes(tl, tr)
+    size = gl.shape
+    valid_l = sample.valid if sample.valid is not None else np.ones(sample.shape, bool)
+    valid_r = sample.valid_right if sample.valid_right is not None else np.ones(sample.shape, bool)
+    d_l, v_l = ground_truth_at(sample.disparity, valid_l, size, scale)
+    d_r, v_r = ground_truth_at(sample.disparity_right, valid_r, size, scale)
+    dmax = model.num_disparities - 1  # pixels outside the model's range are not labelled
+    v_l &= d_l <= dmax
+    v_r &= d_r <= dmax
+    as_t = lambda a: torch.from_numpy(np.ascontiguousarray(a))[None]  # noqa: E731
+    return (vol_l[0].half().cpu(), vol_r[0].half().cpu(), as_t(d_l), as_t(d_r), as_t(v_l), as_t(v_r))
+
+
+class VolumeSet:
+    """An in-memory set of training volumes; :meth:`batches` yields shuffled, optionally flipped batches."""
+
+    def __init__(self, items: list[tuple[Tensor, ...]]) -> None:
+        if not items:
+            raise ValueError("empty training set")
+        self.items = items
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    @staticmethod
+    def build(model: StereoModel, samples: Iterable[StereoSample], jitter: float, seed: int,
+              progress: bool = False) -> "VolumeSet":
+        rng = np.random.default_rng(seed)
+        if progress:
+            from tqdm import tqdm
+
+            samples = tqdm(samples, desc="cost volumes", unit="pair", leave=False)
+        return VolumeSet([sample_volumes(model, s, jitter, rng) for s in samples])
+
+    def batch(self, indices: list[int], flip: list[bool] | None = None) -> VolumeBatch:
+        cols: list[list[Tensor]] = [[] for _ in range(6)]
+        for k, i in enumerate(indices):
+            vl, vr, gl, gr, ml, mr = self.items[i]
+            if flip is not None and flip[k]:  # mirror the pair: views swap, everything flips horizontally
+                vl, vr, gl, gr, ml, mr = (t.flip(-1) for t in (vr, vl, gr, gl, mr, ml))
+            for c, t in zip(cols, (vl, vr, gl, gr, ml, mr)):
+                c.append(t)
+        vl, vr, gl, gr, ml, mr = (torch.stack(c) for c in cols)
+        return VolumeBatch(vl.float(), vr.float(), gl, gr, ml, mr)
+
+    def batches(self, batch_size: int, rng: np.random.Generator, augment: bool = True) -> Iterator[VolumeBatch]:
+        order = rng.permutation(len(self.items))
+        for start in range(0, len(order) - batch_size + 1, batch_size):
+            idx = [int(i) for i in order[start: start + batch_size]]
+            flips = [bool(f) for f in rng.random(len(idx)) < 0.5] if augment else None
+            yield self.batch(idx, flips)
