@@ -285,7 +285,7 @@ def image_msg(pixels: np.ndarray, encoding: str, stamp_msg: Any, frame_id: str, 
     if big_endian:
         arr = arr.astype(arr.dtype.newbyteorder(">"))
     h, w = arr.shape[:2]
-    row = arr.reshape(h, -1).view(np.uint8)
+    row = arr.reshape(h, -1).view(np.uint8) if arr.size else np.zeros((h, 0), np.uint8)
     if pad:
         row = np.concatenate([row, np.zeros((h, pad), np.uint8)], axis=1)
     msg = Image(height=h, width=w, encoding=encoding, is_bigendian=int(big_endian), step=row.shape[1])

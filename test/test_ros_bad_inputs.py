@@ -1,0 +1,166 @@
+"""stereo_node over DDS survives every kind of bad input, counts it, and serves the next good pair.
+
+Also: row-padded and big-endian inputs are decoded correctly, and without camera_info the node publishes
+disparity with f = t = 0 and warns once.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ros_harness import (FRAME_LEFT, FRAME_RIGHT, NodeProcess, Tester, disparity_array, image_msg,
+                         motorcycle_pair, stamp, write_tiny_preset)
+
+DOMAIN_ID = 42
+H, W = 96, 128
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return write_tiny_preset(tmp_path_factory.mktemp("preset"))
+
+
+@pytest.fixture(scope="module")
+def tester():
+    t = Tester(DOMAIN_ID)
+    yield t
+    t.close()
+
+
+@pytest.fixture(scope="module")
+def node(tmp_path_factory, tiny, tester):
+    params = {"model": str(tiny), "threads": 1, "diagnostics_period": 0.2}
+    proc = NodeProcess(tmp_path_factory.mktemp("node"), params, DOMAIN_ID)
+    try:
+        tester.wait_ready(proc, prime_camera_info=False)
+        yield proc
+    finally:
+        proc.stop()
+        print(proc.log())
+
+
+@pytest.fixture(scope="module")
+def pipe(tiny):
+    torch.set_num_threads(1)
+    from lrcr_ros.pipeline import StereoPipeline
+
+    return StereoPipeline.from_model(str(tiny), threads=1)
+
+
+@pytest.fixture(scope="module")
+def pair():
+    return motorcycle_pair(H, W)
+
+
+def gray(rgb: np.ndarray) -> np.ndarray:
+    return rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+
+
+def answer(tester, sec, left, right):
+    tester.publish(left, right)
+    return disparity_array(tester.reply_to(sec * 1_000_000_000))
+
+
+def expect_close(got, want):
+    np.testing.assert_allclose(got, np.where(want >= 0, want, -1.0), atol=1e-4)
+
+
+def test_without_camera_info_publishes_f_t_zero_and_warns_once(node, tester, pair, pipe):
+    for sec in (10, 11):
+        st = stamp(sec)
+        tester.publish(image_msg(pair[0], "rgb8", st, FRAME_LEFT), image_msg(pair[1], "rgb8", st, FRAME_RIGHT))
+        msg = tester.reply_to(sec * 1_000_000_000)
+        assert (msg.f, msg.t) == (0.0, 0.0)
+        assert msg.header.frame_id == FRAME_LEFT
+    expect_close(disparity_array(msg), pipe(pair[0], pair[1], channel_order="rgb").disparity)
+    assert node.log().count("no usable camera_info") == 1
+
+
+GOOD_VARIANTS = ["rgb8_row_padding", "mono16_big_endian", "32FC1_big_endian", "bgra8", "mono8_padded"]
+
+
+@pytest.mark.parametrize("variant", GOOD_VARIANTS)
+def test_padded_and_big_endian_inputs_decode(node, tester, pair, pipe, variant):
+    sec = 20 + GOOD_VARIANTS.index(variant)
+    st = stamp(sec)
+    gl, gr = gray(pair[0]), gray(pair[1])
+    if variant == "rgb8_row_padding":
+        msgs = [image_msg(img, "rgb8", st, f, pad=7) for img, f in zip(pair, (FRAME_LEFT, FRAME_RIGHT))]
+        want = pipe(pair[0], pair[1], channel_order="rgb").disparity
+    elif variant == "mono16_big_endian":
+        l16, r16 = (np.round(g * 257).astype(np.uint16) for g in (gl, gr))
+        msgs = [image_msg(l16, "mono16", st, FRAME_LEFT, big_endian=True, pad=2),
+                image_msg(r16, "mono16", st, FRAME_RIGHT, big_endian=True)]
+        assert bytes(msgs[0].data[:2]) == l16[:1, :1].astype(">u2").tobytes() != l16[:1, :1].tobytes()
+        want = pipe(l16, r16, channel_order="gray").disparity
+    elif variant == "32FC1_big_endian":
+        msgs = [image_msg(gl / 255.0, "32FC1", st, FRAME_LEFT, big_endian=True),
+                image_msg(gr / 255.0, "32FC1", st, FRAME_RIGHT, big_endian=True)]
+        want = pipe((gl / 255.0).astype(np.float32), (gr / 255.0).astype(np.float32), channel_order="gray").disparity
+    elif variant == "bgra8":
+        bgra = [np.dstack([img[:, :, ::-1], np.full(img.shape[:2], 255, np.uint8)]) for img in pair]
+        msgs = [image_msg(bgra[0], "bgra8", st, FRAME_LEFT), image_msg(bgra[1], "bgra8", st, FRAME_RIGHT)]
+        want = pipe(pair[0], pair[1], channel_order="rgb").disparity
+    else:
+        m8 = [np.round(g).astype(np.uint8) for g in (gl, gr)]
+        msgs = [image_msg(m8[0], "mono8", st, FRAME_LEFT, pad=3), image_msg(m8[1], "8UC1", st, FRAME_RIGHT)]
+        want = pipe(m8[0], m8[1], channel_order="gray").disparity
+    expect_close(answer(tester, sec, *msgs), want)
+
+
+def bad_pair(kind: str, pair, st):
+    """(left, right) messages with one problem of ``kind`` and the text the log line must contain."""
+    good_right = image_msg(pair[1], "rgb8", st, FRAME_RIGHT)
+    left = image_msg(pair[0], "rgb8", st, FRAME_LEFT)
+    if kind == "unsupported_encoding":
+        return image_msg(pair[0][:, :, :2].copy(), "yuv422", st, FRAME_LEFT), good_right, "'yuv422'"
+    if kind == "size_mismatch":
+        return left, image_msg(pair[1][:, :W - 8].copy(), "rgb8", st, FRAME_RIGHT), "but right"
+    if kind == "data_too_short":
+        left.data = bytes(left.data)[: left.step * (H - 2)]
+        return left, good_right, "bytes"
+    if kind == "zero_size":
+        return image_msg(np.zeros((0, 0, 3), np.uint8), "rgb8", st, FRAME_LEFT), good_right, "zero size"
+    if kind == "step_too_small":
+        left.step = W * 3 - 1
+        return left, good_right, "step"
+    if kind == "non_finite":
+        g = gray(pair[0]) / 255.0
+        g[10, 20] = np.nan
+        return image_msg(g, "32FC1", st, FRAME_LEFT), image_msg(gray(pair[1]) / 255.0, "32FC1", st, FRAME_RIGHT), \
+            "non-finite"
+    if kind == "invalid_image":  # decodes, but too small for the pipeline
+        tiny_img = pair[0][:8, :8].copy()
+        return (image_msg(tiny_img, "rgb8", st, FRAME_LEFT), image_msg(pair[1][:8, :8].copy(), "rgb8", st,
+                FRAME_RIGHT), "at least 12x12")
+    raise ValueError(kind)
+
+
+BAD_KINDS = ["unsupported_encoding", "size_mismatch", "data_too_short", "zero_size", "step_too_small",
+             "non_finite", "invalid_image"]
+
+
+def test_each_bad_input_is_counted_and_the_next_good_pair_answered(node, tester, pair, pipe):
+    base = tester.wait_for(tester.latest_diagnostics, 10, "diagnostics")
+    want = pipe(pair[0], pair[1], channel_order="rgb").disparity
+    for i, kind in enumerate(BAD_KINDS):
+        sec = 100 + 2 * i
+        left, right, text = bad_pair(kind, pair, stamp(sec))
+        tester.publish(left, right)
+        key = f"errors.{kind}"
+        tester.wait_for(lambda: tester.diagnostics and int(tester.diagnostics[-1].get(key, 0))
+                        > int(base.get(key, 0)), 15, f"{key} to be counted")
+        assert all(m.header.stamp.sec != sec for m in tester.messages("disparity")), \
+            "a bad pair must give no output"
+        st = stamp(sec + 1)
+        expect_close(answer(tester, sec + 1, image_msg(pair[0], "rgb8", st, FRAME_LEFT),
+                            image_msg(pair[1], "rgb8", st, FRAME_RIGHT)), want)
+        assert node.alive(), node.log()
+        assert text in node.log(), f"no log line naming {kind!r} ({text!r}):\n{node.log()}"
+    diag = tester.wait_for(lambda: tester.diagnostics and int(tester.diagnostics[-1]["errors_total"])
+                           >= int(base["errors_total"]) + len(BAD_KINDS) and tester.diagnostics[-1], 10,
+                           "errors_total")
+    assert all(int(diag[f"errors.{k}"]) >= 1 for k in BAD_KINDS)
+    assert int(diag["errors.inference"]) == 0
+    assert "skipping a stereo pair" in node.log()

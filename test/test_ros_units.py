@@ -1,0 +1,317 @@
+"""Unit tests of the stereo node's parts: synchroniser, worker, diagnostics, parameters, messages, fields."""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from lrcr_ros.cli import split_ros_args
+from lrcr_ros.errors import InputError
+from lrcr_ros.ros.diagnostics import NodeStats, Throttle, key_values, status_level
+from lrcr_ros.ros.disparity_fields import (StereoCalibration, disparity_range, invalid_value, mark_invalid,
+                                           valid_window)
+from lrcr_ros.ros.image_codec import ImageError, decode_image
+from lrcr_ros.ros.node import restore_size, scaled_size, silence_hint
+from lrcr_ros.ros.params import STATIC_PARAMS, ParamSpec, live_params
+from lrcr_ros.ros.sync import StereoSynchronizer
+from lrcr_ros.ros.worker import LatestWorker
+
+S = 1_000_000_000
+
+
+def stereo_sync(**kw) -> StereoSynchronizer:
+    return StereoSynchronizer(required=("left", "right"), optional=("info",), **kw)
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+# -- synchroniser ----------------------------------------------------------------------------------------------
+def test_exact_sync_pairs_equal_stamps_only():
+    s = stereo_sync()
+    assert s.add("left", 1 * S, "L1") is None
+    found = s.add("right", 1 * S, "R1")
+    assert {k: v.msg for k, v in found.items()} == {"left": "L1", "right": "R1"}
+    assert s.add("left", 2 * S, "L2") is None
+    assert s.add("right", 3 * S, "R3") is None
+    found = s.add("right", 2 * S, "R2")
+    assert (found["left"].msg, found["right"].msg) == ("L2", "R2")
+    assert s.pending() == {"left": 0, "right": 1, "info": 0}  # R3 still waits for its partner
+    assert s.matched == 2 and s.unmatched == 0
+
+
+def test_optional_slot_is_waited_for_once_seen():
+    s = stereo_sync()
+    s.add("left", 1 * S, "L1")
+    assert "info" not in s.add("right", 1 * S, "R1")  # no camera_info yet: images alone make a set
+    s.add("info", 2 * S, "I2")
+    s.add("left", 3 * S, "L3")
+    assert s.add("right", 3 * S, "R3") is None  # camera_info was seen: now the set needs it
+    found = s.add("info", 3 * S, "I3")
+    assert [found[k].msg for k in ("left", "right", "info")] == ["L3", "R3", "I3"]
+    assert s.unmatched == 1  # I2 was older than the set emitted
+
+
+def test_approximate_sync_respects_tolerance():
+    s = stereo_sync(tolerance_ns=10_000_000)
+    s.add("left", 1 * S, "L1")
+    assert s.add("right", 1 * S + 4_000_000, "R1")["right"].msg == "R1"
+    s.add("left", 2 * S, "L2")
+    assert s.add("right", 2 * S + 20_000_000, "R2") is None
+    found = s.add("right", 2 * S - 3_000_000, "R2b")
+    assert found["right"].msg == "R2b"  # the closest within tolerance
+
+
+def test_newest_set_wins_and_older_messages_are_dropped():
+    s = stereo_sync()
+    s.add("left", 1 * S, "L1")
+    s.add("left", 2 * S, "L2")
+    s.add("right", 3 * S, "R3")
+    found = s.add("right", 2 * S, "R2")
+    assert found["left"].msg == "L2"
+    assert s.unmatched == 1 and s.pending() == {"left": 0, "right": 1, "info": 0}
+    assert s.add("right", 1 * S, "R1") is None  # a stale message makes no set
+
+
+def test_queues_stay_bounded():
+    s = stereo_sync(queue_size=3)
+    for i in range(10):
+        assert s.add("left", i * S, f"L{i}") is None
+    assert s.pending()["left"] == 3 and s.unmatched == 7
+    assert s.add("right", 9 * S, "R9")["left"].msg == "L9"
+    assert s.add("right", 7 * S, "R7") is None  # L7 was discarded as older than the set at 9
+
+
+def test_sync_rejects_bad_configuration():
+    with pytest.raises(ValueError):
+        StereoSynchronizer(required=("a",), queue_size=0)
+    with pytest.raises(ValueError):
+        StereoSynchronizer(required=("a",), tolerance_ns=-1)
+    with pytest.raises(KeyError):
+        stereo_sync().add("nope", 0, None)
+
+
+# -- worker ----------------------------------------------------------------------------------------------------
+def test_worker_keeps_only_the_newest_waiting_item():
+    gate, started, done = threading.Event(), threading.Event(), []
+
+    def process(item):
+        started.set()
+        gate.wait(5)
+        done.append(item)
+
+    w = LatestWorker(process, lambda item, exc: None)
+    w.start()
+    try:
+        assert w.submit(1) is False
+        assert started.wait(5)
+        replaced = [w.submit(i) for i in (2, 3, 4)]
+        assert replaced == [False, True, True]
+        gate.set()
+        deadline = time.monotonic() + 5
+        while not w.idle() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert done == [1, 4]
+        assert (w.submitted, w.dropped, w.processed) == (4, 2, 2)
+    finally:
+        w.stop()
+
+
+def test_worker_survives_a_failing_item():
+    errors, done = [], []
+
+    def process(item):
+        if item == "bad":
+            raise RuntimeError("boom")
+        done.append(item)
+
+    w = LatestWorker(process, lambda item, exc: errors.append((item, str(exc))))
+    w.start()
+    try:
+        for item in ("bad", "good"):
+            w.submit(item)
+            deadline = time.monotonic() + 5
+            while not w.idle() and time.monotonic() < deadline:
+                time.sleep(0.01)
+        assert errors == [("bad", "boom")] and done == ["good"] and w.failed == 1
+    finally:
+        w.stop()
+    assert not w._thread.is_alive()
+
+
+# -- diagnostics -----------------------------------------------------------------------------------------------
+def test_stats_latency_rate_and_errors():
+    clock = FakeClock()
+    stats = NodeStats(window=3, rate_window_s=2.0, clock=clock)
+    for i, latency in enumerate((0.1, 0.2, 0.3, 0.4)):
+        clock.t = 1.0 + 0.5 * i
+        stats.count("messages_received")
+        stats.output(latency)
+    stats.error("size_mismatch", "left 10x10, right 12x10")
+    clock.t = 3.0
+    snap = stats.snapshot()
+    assert snap.latency_ms_last == pytest.approx(400.0)
+    assert snap.latency_ms_mean == pytest.approx(300.0)  # window of 3: 200, 300, 400
+    assert snap.latency_ms_max == pytest.approx(400.0)
+    assert snap.output_rate_hz == pytest.approx(4 / 2.0)  # outputs at 1.0, 1.5, 2.0, 2.5 all within 2 s of 3.0
+    assert snap.errors["size_mismatch"] == 1 and snap.errors_total == 1
+    assert snap.seconds_since_input == pytest.approx(0.5)
+    kv = dict(key_values(snap))
+    assert kv["errors.size_mismatch"] == "1" and kv["messages_received"] == "4"
+    assert kv["last_error"].startswith("size_mismatch")
+    assert status_level(snap, previous_errors=0, silent_after_s=5)[0] == 1
+    assert status_level(snap, previous_errors=1, silent_after_s=5)[0] == 0
+    clock.t = 20.0
+    level, message = status_level(stats.snapshot(), previous_errors=1, silent_after_s=5)
+    assert level == 1 and "no input" in message
+
+
+def test_throttle_counts_suppressed_calls_per_key():
+    clock = FakeClock()
+    th = Throttle(period_s=5.0, clock=clock)
+    assert th.ready("a") == (True, 0)
+    assert th.ready("b") == (True, 0)
+    assert th.ready("a") == (False, 0)
+    clock.t = 2.0
+    assert th.ready("a") == (False, 0)
+    clock.t = 5.0
+    assert th.ready("a") == (True, 2)
+    assert th.ready("a") == (False, 0)
+
+
+# -- parameters ------------------------------------------------------------------------------------------------
+def test_param_specs_check_ranges_and_choices():
+    specs = {s.name: s for s in STATIC_PARAMS}
+    assert specs["input_qos"].check("reliable") is None
+    assert "one of" in specs["input_qos"].check("best_effort")
+    assert specs["queue_size"].check(0) is not None and specs["queue_size"].check(100) is None
+    assert specs["input_scale"].check(1.5) is not None
+    live = {s.name: s for s in live_params(4, {"subpixel": True, "median": False, "bilateral": True})}
+    assert live["steps"].default == 4 and live["steps"].live
+    assert live["postprocess.median"].default is False
+    assert not any(s.live for s in STATIC_PARAMS)
+    assert len({s.name for s in STATIC_PARAMS} | set(live)) == len(STATIC_PARAMS) + len(live)
+
+
+def test_declare_turns_bad_overrides_into_input_errors():
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from lrcr_ros.ros.params import declare
+
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=43)
+    try:
+        def node_with(**overrides):
+            return rclpy.create_node("params_test", context=ctx, parameter_overrides=[
+                Parameter(k, value=v) for k, v in overrides.items()])
+
+        node = node_with(queue_size=7, input_qos="reliable")
+        values = declare(node, STATIC_PARAMS)
+        assert values["queue_size"] == 7 and values["input_qos"] == "reliable" and values["model"] == "default"
+        desc = node.describe_parameter("queue_size")
+        assert desc.read_only and (desc.integer_range[0].from_value, desc.integer_range[0].to_value) == (1, 100)
+        node.destroy_node()
+        for bad, text in (({"queue_size": 500}, "queue_size"), ({"input_scale": 1}, "input_scale"),
+                          ({"input_qos": "fast"}, "one of")):
+            node = node_with(**bad)
+            with pytest.raises(InputError, match=text):
+                declare(node, STATIC_PARAMS)
+            node.destroy_node()
+        node = node_with()
+        declare(node, (ParamSpec("steps", 2, "x", live=True, int_range=(1, 32)),))
+        assert not node.describe_parameter("steps").read_only
+        node.destroy_node()
+    finally:
+        ctx.try_shutdown()
+
+
+# -- messages and fields ---------------------------------------------------------------------------------------
+def test_messages_round_trip():
+    from sensor_msgs.msg import CameraInfo
+    from std_msgs.msg import Header
+
+    from lrcr_ros.ros import messages
+
+    header = Header(frame_id="cam")
+    header.stamp.sec, header.stamp.nanosec = 5, 7
+    values = np.arange(12, dtype=np.float32).reshape(3, 4) - 2.5
+    img = messages.float_image(values, header)
+    assert (img.encoding, img.step, img.height, img.width, img.is_bigendian) == ("32FC1", 16, 3, 4, 0)
+    np.testing.assert_array_equal(messages.image_pixels(img), values)
+
+    right = CameraInfo()
+    right.p = [500.0, 0.0, 320.0, -500.0 * 0.2, 0.0, 500.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    left = CameraInfo()
+    left.p = [500.0, 0.0, 318.0, 0.0, 0.0, 500.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    calib = messages.calibration(left, right)
+    assert (calib.f, calib.t, calib.cx, calib.cx_right) == (500.0, pytest.approx(0.2), 318.0, 320.0)
+    assert messages.calibration(left, None) == StereoCalibration(0.0, 0.0)
+
+    msg = messages.disparity_image(values, header, calib, 0.0, 63.0, 0.0625, valid_window(3, 4, 1, border=0))
+    assert (msg.f, msg.min_disparity, msg.max_disparity, msg.delta_d) == (500.0, 0.0, 63.0, 0.0625)
+    assert (msg.valid_window.x_offset, msg.valid_window.width) == (1, 3)
+    assert msg.header.stamp.nanosec == 7 and msg.image.header.frame_id == "cam"
+
+    xyz = np.array([[1.0, 2.0, 3.0], [-1.0, 0.5, 9.0]], np.float32)
+    cloud = messages.point_cloud(xyz, np.array([10.0, 20.0], np.float32), header)
+    assert (cloud.width, cloud.height, cloud.point_step, cloud.row_step) == (2, 1, 16, 32)
+    np.testing.assert_array_equal(messages.cloud_array(cloud), [[1, 2, 3, 10], [-1, 0.5, 9, 20]])
+    assert messages.point_cloud(np.zeros((0, 3), np.float32), np.zeros(0, np.float32), header).width == 0
+
+
+def test_image_errors_name_their_kind():
+    cases = [
+        (("yuv422", 2, 2, 4, 0, bytes(8)), "unsupported_encoding"),
+        (("mono8", 0, 2, 2, 0, b""), "zero_size"),
+        (("rgb8", 2, 2, 5, 0, bytes(12)), "step_too_small"),
+        (("mono16", 2, 2, 4, 0, bytes(5)), "data_too_short"),
+        (("32FC1", 1, 2, 8, 0, np.array([1.0, np.inf], np.float32).tobytes()), "non_finite"),
+    ]
+    for args, kind in cases:
+        with pytest.raises(ImageError) as info:
+            decode_image(*args)
+        assert info.value.kind == kind and isinstance(info.value, InputError)
+
+
+def test_valid_window_views_and_disparity_range():
+    left = valid_window(100, 200, 64)
+    assert (left.x_offset, left.y_offset, left.width, left.height) == (69, 5, 126, 90)
+    right = valid_window(100, 200, 64, view="right")
+    assert (right.x_offset, right.width) == (5, 126)  # x in [5, 131): columns right of 131 lack partners
+    assert valid_window(20, 30, 64, view="right").width == 0
+    with pytest.raises(ValueError):
+        valid_window(10, 10, 2, view="top")
+    assert disparity_range(32, 0.5) == (0.0, 62.0)
+    assert disparity_range(64, 1.0) == (0.0, 63.0)
+    d = mark_invalid(np.array([[1.5, -0.2, np.nan, np.inf]], np.float32), 0.0)
+    np.testing.assert_array_equal(d, [[1.5, invalid_value(0.0), -1.0, -1.0]])
+
+
+# -- node helpers and argv -------------------------------------------------------------------------------------
+def test_node_helpers():
+    assert scaled_size(480, 640, 0.5) == (240, 320)
+    assert scaled_size(20, 20, 0.1) == (12, 12)
+    small = np.array([[1.0, 3.0]], np.float32)
+    up = restore_size(small, 2, 4, factor=2.0)
+    assert up.shape == (2, 4) and up.min() == pytest.approx(2.0) and up.max() == pytest.approx(6.0)
+    np.testing.assert_array_equal(restore_size(small, 1, 2, 2.0), small * 2)
+    assert "no publisher" in silence_hint("/l", [], False)
+    hint = silence_hint("/l", [("cam", "best_effort")], subscribed_reliable=True)
+    assert "input_qos:=sensor_data" in hint and "cam" in hint
+    assert "input_qos" not in silence_hint("/l", [("cam", "best_effort")], subscribed_reliable=False)
+
+
+def test_split_ros_args():
+    own, ros = split_ros_args(["--duration", "3", "--ros-args", "-p", "a:=1", "--params-file", "f.yaml", "--",
+                               "--x", "--ros-args", "-r", "__node:=n"])
+    assert own == ["--duration", "3", "--x"]
+    assert ros == ["--ros-args", "-p", "a:=1", "--params-file", "f.yaml", "--ros-args", "-r", "__node:=n"]
+    assert split_ros_args(["--help"]) == (["--help"], [])
