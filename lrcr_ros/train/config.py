@@ -90,3 +90,12 @@ def load_train_config(path: str | Path, overrides: dict[str, Any] | None = None)
     if unknown:
         raise InputError(f"{path}: unknown training settings {', '.join(unknown)}")
     return TrainConfig(**data)
+
+
+def synthetic_config(cfg: TrainConfig, max_disparity: int):
+    """The generator's settings for a run: the data block's size, the model's range, then its extra fields."""
+    from ..data.synthetic import SyntheticConfig
+
+    fields = {"height": cfg.data.height, "width": cfg.data.width, "max_disparity": int(max_disparity),
+              **cfg.data.synthetic}
+    return SyntheticConfig(**fields)

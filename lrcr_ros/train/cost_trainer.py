@@ -20,7 +20,7 @@ from ..data.sample import StereoSample
 from ..model.cost_net import CostNetSpec, MatchingCostNet, load_pretrained_mccnn
 from ..pipeline import standardise, to_gray
 from ..presets import Preset, resolve_model
-from .config import TrainConfig
+from .config import TrainConfig, synthetic_config
 from .log import CSVLog, plot_curves
 
 PATCH = 11
@@ -69,7 +69,7 @@ def patch_losses(net: MatchingCostNet, left: Tensor, pos: Tensor, neg: Tensor, m
 
 def train_cost_net(cfg: TrainConfig, progress: bool = True) -> Path:
     """Train the preset's cost network on patches of synthetic pairs; writes ``<output>/last.pt`` (a WTA model)."""
-    from ..data.synthetic import SyntheticConfig, generate_pair
+    from ..data.synthetic import generate_pair
 
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
@@ -86,8 +86,7 @@ def train_cost_net(cfg: TrainConfig, progress: bool = True) -> Path:
     out_dir = Path(cfg.output)
     out_dir.mkdir(parents=True, exist_ok=True)
     log = CSVLog(out_dir / "log.csv", ["iteration", "epoch", "lr", "loss", "seconds"])
-    syn = SyntheticConfig(height=cfg.data.height, width=cfg.data.width, max_disparity=int(preset.max_disparity),
-                          **cfg.data.synthetic)
+    syn = synthetic_config(cfg, preset.max_disparity)
     t0, iteration = time.perf_counter(), 0
     per_pair = max(1, cfg.patches_per_batch // cfg.batch_size)
     for epoch in range(cfg.epochs):

@@ -55,7 +55,8 @@ def plot_curves(csv_path: str | Path, png_path: str | Path, title: str = "") -> 
     axes[1].set_xlabel("iteration")
     axes[1].set_ylabel("validation (EPE px / bad-2 %)")
     axes[1].grid(alpha=0.3)
-    axes[1].legend(fontsize=8)
+    if axes[1].get_legend_handles_labels()[0]:
+        axes[1].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(png_path, dpi=110)

@@ -23,7 +23,7 @@ from ..errors import InputError
 from ..model.lrcr import LRCR, LRCROutput
 from ..model.stereo_model import StereoModel
 from ..presets import Preset, resolve_model
-from .config import TrainConfig
+from .config import TrainConfig, synthetic_config
 from .distributed import DistInfo, init_distributed, mean_across_ranks, shutdown_distributed
 from .log import CSVLog, plot_curves
 from .volumes import VolumeBatch, VolumeSet
@@ -44,10 +44,23 @@ def masked_l1(pred: Tensor, gt: Tensor, valid: Tensor) -> Tensor:
     return (pred - gt).abs().mul(valid).sum() / n.clamp_min(1)
 
 
-def step_losses(out: LRCROutput, batch: VolumeBatch) -> list[Tensor]:
+def step_losses(disp_left: list[Tensor], disp_right: list[Tensor], batch: VolumeBatch) -> list[Tensor]:
     """Per recurrent step: the mean of the left and right views' L1 losses."""
     return [0.5 * (masked_l1(dl, batch.gt_l, batch.valid_l) + masked_l1(dr, batch.gt_r, batch.valid_r))
-            for dl, dr in zip(out.disp_left, out.disp_right)]
+            for dl, dr in zip(disp_left, disp_right)]
+
+
+class StepDisparities(torch.nn.Module):
+    """The LRCR as a module returning only what the loss uses (every step's disparities of both views), so
+    DistributedDataParallel can tell used from unused parameters (stage 1 never touches the recurrent ones)."""
+
+    def __init__(self, lrcr: LRCR) -> None:
+        super().__init__()
+        self.lrcr = lrcr
+
+    def forward(self, vol_l: Tensor, vol_r: Tensor, steps: int) -> tuple[tuple[Tensor, ...], tuple[Tensor, ...]]:
+        out: LRCROutput = self.lrcr(vol_l, vol_r, steps=steps, early_exit=-1.0)
+        return tuple(out.disp_left), tuple(out.disp_right)
 
 
 def training_preset(cfg: TrainConfig) -> Preset:
@@ -67,10 +80,9 @@ def training_preset(cfg: TrainConfig) -> Preset:
 
 def make_samples(cfg: TrainConfig, preset: Preset, n: int, seed: int, rank: int = 0):
     """Synthetic pairs with ground truth for both views, sized by the config, seeded per rank."""
-    from ..data.synthetic import SyntheticConfig, generate_pair
+    from ..data.synthetic import generate_pair
 
-    syn = SyntheticConfig(height=cfg.data.height, width=cfg.data.width, max_disparity=int(preset.max_disparity),
-                          **cfg.data.synthetic)
+    syn = synthetic_config(cfg, preset.max_disparity)
     base = seed * 7919 + rank * 1_000_000
     return (generate_pair(base + i, syn) for i in range(n))
 
@@ -112,10 +124,6 @@ def real_validation(model: StereoModel, preset: Preset, steps: int) -> dict[str,
     return disparity_metrics(result.disparity, gt, np.isfinite(gt))
 
 
-def _unwrap(module: torch.nn.Module) -> LRCR:
-    return module.module if isinstance(module, DistributedDataParallel) else module  # type: ignore[return-value]
-
-
 def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
     """Run stage 1 or stage 2; returns the path of the final checkpoint (``<output>/last.pt``)."""
     info: DistInfo = init_distributed(cfg.device)
@@ -136,9 +144,9 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
         missing, unexpected = model.lrcr.load_state_dict(ckpt["lrcr"], strict=False)
         if any(not k.startswith("comparative") for k in [*missing, *unexpected]):
             raise InputError(f"{cfg.init_from} does not match this LRCR (missing {missing}, unexpected {unexpected})")
-    lrcr: torch.nn.Module = model.lrcr
+    lrcr: torch.nn.Module = StepDisparities(model.lrcr)
     if info.enabled:
-        lrcr = DistributedDataParallel(model.lrcr, find_unused_parameters=True,
+        lrcr = DistributedDataParallel(lrcr, find_unused_parameters=True,
                                        device_ids=[info.local_rank] if device.type == "cuda" else None)
     params = [p for p in model.lrcr.parameters() if p.requires_grad]
     opt: torch.optim.Optimizer
@@ -191,8 +199,8 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
         for batch in bar:
             batch = batch.to(device)
             with torch.autocast(device_type="cuda", dtype=torch.bfloat16, enabled=use_amp):
-                out = lrcr(batch.vol_l, batch.vol_r, steps=steps, early_exit=-1.0)
-                losses = step_losses(out, batch)
+                disp_left, disp_right = lrcr(batch.vol_l, batch.vol_r, steps)
+                losses = step_losses(list(disp_left), list(disp_right), batch)
                 loss = torch.stack(losses).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -200,10 +208,10 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
                 torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
             opt.step()
             iteration += 1
-            loss_v = mean_across_ranks(float(loss), info)
+            loss_v = mean_across_ranks(float(loss.detach()), info)
             if log is not None:
                 log.write({"iteration": iteration, "epoch": epoch + 1, "lr": opt.param_groups[0]["lr"],
-                           "loss": loss_v, "loss_first": float(losses[0]), "loss_last": float(losses[-1]),
+                           "loss": loss_v, "loss_first": float(losses[0].detach()), "loss_last": float(losses[-1].detach()),
                            "seconds": time.perf_counter() - t0})
                 if hasattr(bar, "set_postfix"):
                     bar.set_postfix(loss=f"{loss_v:.3f}")

@@ -1,0 +1,129 @@
+"""Training: both LRCR stages and the cost network on a tiny synthetic set, resume, and DDP on two CPU ranks."""
+from __future__ import annotations
+
+import csv
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from lrcr_ros.checkpoint import read_checkpoint
+from lrcr_ros.pipeline import StereoPipeline
+from lrcr_ros.train.config import load_train_config
+from lrcr_ros.train.lrcr_trainer import masked_l1, train_lrcr
+
+TINY_PRESET = {
+    "name": "tiny", "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"}, "cost_head": "fast",
+    "max_disparity": 16, "scale": 0.5, "method": "lrcr",
+    "aggregation": {"enabled": True, "p1": 0.4, "p2": 4.0, "gradient_scale": 0.5},
+    "lrcr": {"hidden": [4, 4], "head_channels": 8, "steps": 2, "variant": "full", "residual": True,
+             "share_views": True, "regression": "local", "normalize_input": True},
+    "postprocess": {"subpixel": True, "median": False, "bilateral": False},
+}
+
+
+def write_config(path: Path, **kw) -> Path:
+    cfg = {"stage": "lrcr_stage1", "preset": TINY_PRESET, "name": "t1", "output": str(path.parent / "run1"),
+           "steps": 1, "epochs": 1, "batch_size": 2, "lr": 0.003, "seed": 0, "threads": 1,
+           "real_validation": False,
+           "data": {"train_samples": 4, "val_samples": 2, "height": 48, "width": 96, "seed": 5,
+                    "synthetic": {"max_disparity": 16}}}
+    cfg.update(kw)
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_masked_l1_counts_only_labelled_pixels():
+    pred = torch.tensor([[[[1.0, 2.0, 10.0]]]])
+    gt = torch.tensor([[[[0.0, 4.0, 0.0]]]])
+    valid = torch.tensor([[[[True, True, False]]]])
+    assert masked_l1(pred, gt, valid).item() == pytest.approx(1.5)
+
+
+def test_two_stages_train_resume_and_load(tmp_path: Path):
+    torch.set_num_threads(1)
+    cfg1 = load_train_config(write_config(tmp_path / "s1.yaml"))
+    last1 = train_lrcr(cfg1, progress=False)
+    ck1 = read_checkpoint(last1)
+    assert ck1["meta"]["stage"] == "lrcr_stage1" and ck1["preset"]["lrcr"]["steps"] == 1
+    rows = list(csv.DictReader((tmp_path / "run1" / "log.csv").open()))
+    assert any(r["loss"] for r in rows) and any(r["val_epe"] for r in rows)
+    assert (tmp_path / "run1" / "curves.png").stat().st_size > 0
+
+    cfg2 = load_train_config(write_config(tmp_path / "s2.yaml", stage="lrcr_stage2", name="t2", steps=2,
+                                          output=str(tmp_path / "run2"), init_from=str(last1)))
+    last2 = train_lrcr(cfg2, progress=False)
+    ck2 = read_checkpoint(last2)
+    # stage 2 starts from stage 1: the input weights moved, but started from stage 1's values
+    w1 = ck1["lrcr"]["views.0.lstm.layers.0.conv_x.weight"]
+    w2 = ck2["lrcr"]["views.0.lstm.layers.0.conv_x.weight"]
+    assert not torch.equal(w1, w2) and (w1 - w2).abs().max() < 0.5
+    # the recurrent weights (untouched in stage 1) are trained in stage 2
+    assert torch.count_nonzero(ck1["lrcr"]["views.0.lstm.layers.0.w_ci"]) == 0
+    assert torch.count_nonzero(ck2["lrcr"]["views.0.lstm.layers.0.w_ci"]) > 0
+
+    # the checkpoint is a loadable model for the pipeline
+    pipe = StereoPipeline.from_model(str(last2))
+    rng = np.random.default_rng(0)
+    left = rng.integers(0, 255, (48, 96, 3), dtype=np.uint8)
+    res = pipe(left, np.roll(left, -3, axis=1), keep_steps=True)
+    assert res.steps_run == 2 and res.disparity.shape == (48, 96)
+
+    # resume: a second call with more epochs continues from resume.pt instead of starting again
+    cfg2b = load_train_config(tmp_path / "s2.yaml", {"epochs": 2})
+    train_lrcr(cfg2b, progress=False)
+    ck2b = read_checkpoint(last2)
+    assert ck2b["meta"]["epoch"] == 2 and ck2b["meta"]["iteration"] == 2 * ck2["meta"]["iteration"]
+
+
+def test_cost_net_patch_training_lowers_its_loss(tmp_path: Path):
+    torch.set_num_threads(1)
+    preset = {**TINY_PRESET, "method": "wta", "cost_network": {"kind": "highway_fast", "channels": 16}}
+    path = write_config(tmp_path / "c.yaml", stage="cost_net", preset=preset, name="c", epochs=6, batch_size=2,
+                        patches_per_batch=128, output=str(tmp_path / "cost"), lr=0.003)
+    from lrcr_ros.train.cost_trainer import train_cost_net
+
+    last = train_cost_net(load_train_config(path), progress=False)
+    losses = [float(r["loss"]) for r in csv.DictReader((tmp_path / "cost" / "log.csv").open())]
+    assert np.mean(losses[-3:]) < np.mean(losses[:3])
+    pipe = StereoPipeline.from_model(str(last))
+    assert not pipe.is_learned  # a cost network alone is a WTA model
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_ddp_two_cpu_ranks_keep_identical_weights(tmp_path: Path):
+    cfg = write_config(tmp_path / "d.yaml", name="ddp", output=str(tmp_path / "ddp"), debug_dump_rank_weights=True,
+                       epochs=1, data={"train_samples": 8, "val_samples": 0, "height": 48, "width": 96, "seed": 3,
+                                       "synthetic": {"max_disparity": 16}})
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nnodes", "1", "--nproc_per_node", "2",
+           "--master_addr", "127.0.0.1", "--master_port", str(_free_port()),
+           "-m", "lrcr_ros", "train", "--config", str(cfg), "--no-progress"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    w0 = torch.load(tmp_path / "ddp" / "rank0_weights.pt")
+    w1 = torch.load(tmp_path / "ddp" / "rank1_weights.pt")
+    init = read_checkpoint(tmp_path / "ddp" / "last.pt")["lrcr"]
+    assert w0.keys() == w1.keys()
+    for k in w0:
+        assert torch.equal(w0[k], w1[k]), k
+    assert all(torch.equal(init[k], w0[k]) for k in w0)
+    # and training moved them away from the common initial weights
+    from lrcr_ros.model.stereo_model import StereoModel
+    from lrcr_ros.train.lrcr_trainer import seed_everything, training_preset
+
+    train_cfg = load_train_config(cfg)
+    seed_everything(train_cfg.seed)
+    start = StereoModel(training_preset(train_cfg)).lrcr.state_dict()
+    assert any(not torch.equal(start[k], w0[k]) for k in w0)
