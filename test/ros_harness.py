@@ -323,3 +323,18 @@ def disparity_array(msg: Any) -> np.ndarray:
     dtype = np.dtype(">f4" if img.is_bigendian else "<f4")
     rows = np.frombuffer(bytes(img.data), np.uint8).reshape(img.height, img.step)[:, : img.width * 4]
     return np.ascontiguousarray(rows).view(dtype).astype(np.float32)
+
+
+def valid_disparity(d: np.ndarray) -> np.ndarray:
+    """The DisparityImage convention: invalid (non-finite or negative) pixels are min_disparity - 1 = -1."""
+    return np.where(np.isfinite(d) & (d >= 0), d, -1.0).astype(np.float32)
+
+
+def assert_disparity_reply(msg: Any, expected_disparity: np.ndarray, f: float = FOCAL, t: float = BASELINE) -> None:
+    """A DisparityImage reply to a pair sent by :func:`stereo_msgs_for`: left header, f and t, 32FC1 of the
+    input size, values equal to ``expected_disparity`` (StereoPipeline on the same pair)."""
+    h, w = expected_disparity.shape
+    assert msg.header.frame_id == FRAME_LEFT and msg.image.header.frame_id == FRAME_LEFT
+    assert (msg.image.encoding, msg.image.height, msg.image.width) == ("32FC1", h, w)
+    assert abs(msg.f - f) < 1e-4 and abs(msg.t - t) < 1e-6, (msg.f, msg.t)
+    np.testing.assert_allclose(disparity_array(msg), valid_disparity(expected_disparity), atol=1e-4)

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from ros_harness import (BASELINE, FOCAL, FRAME_LEFT, FRAME_RIGHT, NodeProcess, Tester, disparity_array,
-                         motorcycle_pair, stereo_msgs_for, write_tiny_preset)
+from ros_harness import (BASELINE, FOCAL, FRAME_LEFT, FRAME_RIGHT, NodeProcess, Tester, assert_disparity_reply,
+                         disparity_array, motorcycle_pair, stereo_msgs_for, valid_disparity, write_tiny_preset)
 
 DOMAIN_ID = 40
 H, W = 120, 160
@@ -58,26 +58,18 @@ def send(tester, pair, sec, **kw):
     return sec * 1_000_000_000
 
 
-def valid_disparity(d: np.ndarray) -> np.ndarray:
-    """The DisparityImage convention: invalid (non-finite or negative) pixels are min_disparity - 1 = -1."""
-    return np.where(np.isfinite(d) & (d >= 0), d, -1.0).astype(np.float32)
-
-
 def test_disparity_matches_pipeline(node, tester, pair, expected):
     stamp_ns = send(tester, pair, 100)
     msg = tester.reply_to(stamp_ns)
-    assert msg.header.frame_id == FRAME_LEFT
-    assert msg.image.header.frame_id == FRAME_LEFT
-    assert (msg.image.encoding, msg.image.height, msg.image.width) == ("32FC1", H, W)
-    assert msg.f == pytest.approx(FOCAL)
-    assert msg.t == pytest.approx(BASELINE)
+    assert msg.header.stamp.sec == 100 and msg.header.stamp.nanosec == 0
+    assert_disparity_reply(msg, expected.disparity)
+    assert msg.f == pytest.approx(FOCAL) and msg.t == pytest.approx(BASELINE)
     # tiny preset: 16 px searched at half resolution = 8 levels 0..7 -> 0..14 input pixels, sub-pixel 1/16
     assert (msg.min_disparity, msg.max_disparity, msg.delta_d) == (0.0, 14.0, 1.0 / 16.0)
     win = msg.valid_window
     assert win.x_offset >= msg.max_disparity and win.x_offset + win.width <= W and win.width > 0
     assert win.y_offset + win.height <= H and win.height > 0
     disp = disparity_array(msg)
-    np.testing.assert_allclose(disp, valid_disparity(expected.disparity), atol=1e-4)
     assert disp.std() > 0.5  # a real disparity map, not a constant
 
     att = disparity_array(tester.reply_to(stamp_ns, "attention"))
