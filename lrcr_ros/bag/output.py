@@ -17,7 +17,7 @@ from . import messages
 
 STORAGES = ("mcap", "sqlite3")
 # files whose presence marks a folder as something these tools wrote (and may replace with --overwrite)
-_OUR_MARKERS = ("metadata.yaml", "report.json", "bag")
+_OUR_MARKERS = ("metadata.yaml", "report.json", "bag", "demo.json")
 
 
 def check_output_free(path: Path, overwrite: bool, what: str = "output") -> None:

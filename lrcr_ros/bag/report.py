@@ -64,7 +64,9 @@ def markdown(report: dict[str, Any]) -> str:
         lines.append(f"- note: {note}")
     lines += ["", f"Mask: {MASK}.", ""]
     t = r["timings"]
-    rows = [(f"{model['name']}", r["overall"].get("model"), _ms(t.get("model_total_ms"))),
+    model_time = (_ms(t.get("model_total_ms")) if t.get("model_total_ms")
+                  else (f"{_ms(t.get('latency_ms'))} latency" if t.get("latency_ms") else "-"))
+    rows = [(f"{model['name']}", r["overall"].get("model"), model_time),
             ("StereoSGBM (block 5, filled)", r["overall"].get("sgbm"), _ms(t.get("sgbm_ms")))]
     lines += metrics_table(rows)
     if r.get("per_step"):
@@ -85,7 +87,8 @@ def markdown(report: dict[str, Any]) -> str:
     if t.get("stages_ms"):
         lines.append("- stages (mean ms): " + ", ".join(f"{k} {v:.1f}" for k, v in t["stages_ms"].items()))
     if t.get("frames_per_second"):
-        lines.append(f"- throughput: {t['frames_per_second']:.2f} frames per second")
+        lines.append(f"- throughput: {t['frames_per_second']:.2f} frames per second "
+                     f"({t['wall_s']:.1f} s for {r['frames']['evaluated']} frames)")
     f = r["frames"]
     lines += ["", "## Frames", "",
               f"- left/right pairs: {f['paired']}; left images without a right partner: "

@@ -147,11 +147,12 @@ def dataset_frames(kind: str, root: str | None, camera: CameraModel | None, spli
         raise InputError(f"--source {kind} needs --root (the dataset folder)")
     if not Path(root).is_dir():
         raise InputError(f"--root {root} is not a folder")
-    kwargs = {"split": split} if split else {}
-    try:
-        dataset = datasets.open_dataset(kind, root, **kwargs)
-    except TypeError:
-        dataset = datasets.open_dataset(kind, root)
+    options: dict[str, str] = {}
+    if split:
+        if kind not in ("kitti2015", "sceneflow"):
+            raise InputError(f"--split applies to kitti2015 (training/testing) and sceneflow (its subset), not {kind}")
+        options = {"split": split} if kind == "kitti2015" else {"subset": split}
+    dataset = datasets.open_dataset(kind, root, **options)
     if len(dataset) == 0:
         raise InputError(f"no {kind} frames found under {root}")
     for i in range(len(dataset)):

@@ -1,0 +1,145 @@
+"""The DDS side of bag_replay: a node that publishes a bag's input topics and records the stereo node's outputs.
+
+Inputs are published as the bag's own CDR bytes (big-endian messages are re-serialised little-endian), so the
+stamps and frame ids are the recorded ones. Publishers are reliable (they match both a reliable and a
+SensorDataQoS best-effort subscription). Outputs are received raw and written straight into a rosbag2 with
+their receive time as log time, as ``ros2 bag record`` does; only an index (stamp -> receive time) is kept.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from . import messages as M
+from .node_outputs import OUTPUT_TOPICS, OUTPUT_TYPES
+from .output import BagWriter
+
+INPUT_ROLES = ("left_info", "right_info", "left", "right")
+INPUT_NAMES = {"left": "left/image_rect", "right": "right/image_rect", "left_info": "left/camera_info",
+               "right_info": "right/camera_info"}
+
+
+def little_endian_cdr(raw: bytes, msgtype: str) -> bytes:
+    """The message as little-endian CDR (DDS carries either, but keep what every rmw reads)."""
+    if len(raw) >= 2 and raw[0] == 0 and raw[1] == 0:  # CDR_BE encapsulation
+        return M.serialize(M.deserialize(raw, msgtype))
+    return bytes(raw)
+
+
+@dataclass
+class Received:
+    """When each output topic answered each stamp (monotonic seconds)."""
+
+    times: dict[str, dict[int, float]] = field(default_factory=lambda: {t: {} for t in OUTPUT_TOPICS})
+    fields: dict[int, dict[str, Any]] = field(default_factory=dict)
+    count: int = 0
+    last: float = 0.0
+
+
+class ReplayNode:
+    """Publishers for the four inputs under ``namespace``, raw subscriptions to the node's outputs."""
+
+    def __init__(self, namespace: str, writer: BagWriter | None, domain_id: int | None = None,
+                 output_depth: int = 50) -> None:
+        import rclpy
+        import rclpy.qos as qos
+        from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import CameraInfo, Image
+        from stereo_msgs.msg import DisparityImage
+
+        self.namespace = "/" + namespace.strip("/") if namespace.strip("/") else ""
+        self.context = rclpy.context.Context()
+        kwargs = {"domain_id": domain_id} if domain_id is not None else {}
+        rclpy.init(context=self.context, **kwargs)
+        self.node = rclpy.create_node("lrcr_bag_replay", context=self.context)
+        pub_qos = qos.QoSProfile(depth=10, reliability=qos.ReliabilityPolicy.RELIABLE,
+                                 history=qos.HistoryPolicy.KEEP_LAST)
+        types = {"left": Image, "right": Image, "left_info": CameraInfo, "right_info": CameraInfo}
+        self.pubs = {role: self.node.create_publisher(types[role], self.topic(INPUT_NAMES[role]), pub_qos)
+                     for role in INPUT_ROLES}
+        self.writer = writer
+        self.received = Received()
+        self.cond = threading.Condition()
+        out_qos = qos.QoSProfile(depth=output_depth, reliability=qos.ReliabilityPolicy.RELIABLE,
+                                 history=qos.HistoryPolicy.KEEP_LAST)
+        msg_types = {M.DISPARITY: DisparityImage, M.IMAGE: Image}
+        for name in OUTPUT_TOPICS:
+            self.node.create_subscription(msg_types[OUTPUT_TYPES[name]], self.topic(name),
+                                          lambda raw, name=name: self._store(name, raw), out_qos, raw=True)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name="bag_replay_spin", daemon=True)
+        self._thread.start()
+
+    def topic(self, name: str) -> str:
+        return f"{self.namespace}/{name}"
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # noqa: BLE001 - the context shuts down under a spinning executor
+            pass
+
+    def _store(self, name: str, raw: bytes) -> None:
+        now = time.monotonic()
+        msgtype = OUTPUT_TYPES[name]
+        msg = M.deserialize(raw, msgtype)
+        stamp = M.stamp_ns(msg.header)
+        with self.cond:
+            if self.writer is not None:
+                self.writer.write_raw(self.topic(name), msgtype, bytes(raw), time.time_ns())
+            self.received.times[name].setdefault(stamp, now)
+            if name == "disparity":
+                self.received.fields.setdefault(stamp, {
+                    "f": msg.f, "t": msg.t, "min_disparity": msg.min_disparity, "max_disparity": msg.max_disparity,
+                    "delta_d": msg.delta_d, "frame_id": msg.header.frame_id})
+            self.received.count += 1
+            self.received.last = now
+            self.cond.notify_all()
+
+    # -- discovery and publishing ------------------------------------------------------------------------------
+    def matched(self, roles: tuple[str, ...]) -> bool:
+        """Every input publisher in ``roles`` has a subscriber and the node publishes ``disparity``."""
+        return all(self.pubs[r].get_subscription_count() > 0 for r in roles) and \
+            self.node.count_publishers(self.topic("disparity")) > 0
+
+    def subscriber_qos(self, role: str) -> list[str]:
+        """Reliability of the subscriptions on one input topic (for messages about QoS)."""
+        import rclpy.qos as qos
+
+        infos = self.node.get_subscriptions_info_by_topic(self.topic(INPUT_NAMES[role]))
+        return ["best_effort" if i.qos_profile.reliability == qos.ReliabilityPolicy.BEST_EFFORT else "reliable"
+                for i in infos]
+
+    def publish(self, role: str, raw: bytes, msgtype: str) -> float:
+        self.pubs[role].publish(little_endian_cdr(raw, msgtype))
+        return time.monotonic()
+
+    def wait(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            while not predicate():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.cond.wait(min(left, 0.1))
+        return True
+
+    def answered(self, stamp: int) -> bool:
+        return stamp in self.received.times["disparity"]
+
+    def close(self) -> None:
+        import rclpy
+
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+        except Exception:  # noqa: BLE001
+            pass
+        try:
+            self.node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=self.context)
+            self._thread.join(timeout=2.0)
