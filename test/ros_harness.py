@@ -338,3 +338,26 @@ def assert_disparity_reply(msg: Any, expected_disparity: np.ndarray, f: float = 
     assert (msg.image.encoding, msg.image.height, msg.image.width) == ("32FC1", h, w)
     assert abs(msg.f - f) < 1e-4 and abs(msg.t - t) < 1e-6, (msg.f, msg.t)
     np.testing.assert_allclose(disparity_array(msg), valid_disparity(expected_disparity), atol=1e-4)
+
+
+def write_random_lrcr_checkpoint(folder: Path, seed: int = 0) -> Path:
+    """A small LRCR checkpoint with seeded random weights (for plumbing tests: it has not learned anything,
+    but its output depends on the number of recurrent steps, deterministically)."""
+    import torch
+
+    from lrcr_ros.checkpoint import write_checkpoint
+    from lrcr_ros.model.stereo_model import load_stereo_model
+    from lrcr_ros.presets import load_preset_file
+
+    preset_path = folder / "tiny_lrcr.yaml"
+    preset_path.write_text(yaml.safe_dump({
+        "name": "tiny_lrcr", "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"}, "cost_head": "fast",
+        "max_disparity": 32, "scale": 0.5, "method": "lrcr",
+        "lrcr": {"hidden": [8, 8, 8, 8], "head_channels": 16, "steps": 2},
+        "postprocess": {"subpixel": False, "median": False, "bilateral": False}}))
+    torch.manual_seed(seed)
+    preset = load_preset_file(preset_path)
+    model = load_stereo_model(preset)
+    path = folder / "tiny_lrcr.pt"
+    write_checkpoint(path, preset.to_dict(), model.cost_net.state_dict(), model.lrcr.state_dict())
+    return path

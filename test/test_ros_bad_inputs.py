@@ -30,7 +30,7 @@ def tester():
 
 @pytest.fixture(scope="module")
 def node(tmp_path_factory, tiny, tester):
-    params = {"model": str(tiny), "threads": 1, "diagnostics_period": 0.2}
+    params = {"model": str(tiny), "threads": 1, "diagnostics_period": 0.2, "silent_input_timeout": 1.0}
     proc = NodeProcess(tmp_path_factory.mktemp("node"), params, DOMAIN_ID)
     try:
         tester.wait_ready(proc, prime_camera_info=False)
@@ -164,3 +164,16 @@ def test_each_bad_input_is_counted_and_the_next_good_pair_answered(node, tester,
     assert all(int(diag[f"errors.{k}"]) >= 1 for k in BAD_KINDS)
     assert int(diag["errors.inference"]) == 0
     assert "skipping a stereo pair" in node.log()
+
+
+def test_silent_inputs_are_reported_with_a_hint(node, tester):
+    """After the last test's pairs, the inputs fall silent: the node says so, naming the topic and its publisher."""
+    import time
+
+    time.sleep(3.0)
+    log = node.log()
+    assert "no message on /left/image_rect for" in log
+    assert "publisher(s) on /left/image_rect (stereo_tester)" in log
+    assert tester.wait_for(lambda: tester.diagnostics and float(tester.diagnostics[-1]["seconds_since_input"]) > 1.0,
+                           5, "seconds_since_input in diagnostics")
+    assert node.alive()

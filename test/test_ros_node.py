@@ -79,6 +79,9 @@ def test_disparity_matches_pipeline(node, tester, pair, expected):
 
 
 def test_optional_outputs_consistent_with_disparity(node, tester, pair, expected):
+    # leave out the quarter of the points with the highest attention (a live parameter)
+    threshold = float(np.quantile(expected.attention[expected.disparity > 0], 0.75))
+    assert tester.set_parameters("/stereo_node", {"points2_attention_threshold": threshold})[0].successful
     stamp_ns = send(tester, pair, 101)
     disp = disparity_array(tester.reply_to(stamp_ns))
     att = disparity_array(tester.reply_to(stamp_ns, "attention"))
@@ -93,8 +96,8 @@ def test_optional_outputs_consistent_with_disparity(node, tester, pair, expected
     cloud_msg = tester.reply_to(stamp_ns, "points2")
     assert cloud_msg.header.frame_id == FRAME_LEFT and cloud_msg.is_dense
     cloud = cloud_array(cloud_msg)
-    keep = good & (att <= 0.5)
-    assert 0 < keep.sum() < H * W
+    keep = good & (att <= np.float32(threshold))
+    assert 0 < keep.sum() < good.sum()  # high-attention pixels are left out
     assert cloud.shape == (keep.sum(), 4)
     v, u = np.nonzero(keep)  # row-major, the cloud's order
     z = FOCAL * BASELINE / disp[keep]
@@ -139,3 +142,39 @@ def test_live_parameters_change_postprocessing(node, tester, tiny, pair):
     assert tester.wait_for(lambda: tester.diagnostics and tester.diagnostics[-1].get("steps") == "3", 10,
                            "steps=3 in diagnostics")
     assert node.alive()
+
+
+@pytest.fixture(scope="module")
+def lrcr_checkpoint(tmp_path_factory):
+    from ros_harness import write_random_lrcr_checkpoint
+
+    return write_random_lrcr_checkpoint(tmp_path_factory.mktemp("lrcr"))
+
+
+def test_live_steps_reach_a_learned_model(tmp_path_factory, lrcr_checkpoint, pair):
+    """With an LRCR checkpoint, `steps` set at run time changes the node's output to the pipeline's at that
+    many steps (the random weights make each step's output differ slightly but deterministically)."""
+    from lrcr_ros.pipeline import StereoPipeline
+
+    domain = DOMAIN_ID + 1
+    pipe = StereoPipeline.from_model(str(lrcr_checkpoint), threads=1)
+    by_steps = {n: pipe(pair[0], pair[1], channel_order="rgb", right_view=False, steps=n) for n in (1, 2)}
+    assert np.abs(by_steps[1].disparity - by_steps[2].disparity).max() > 1e-4
+    tester = Tester(domain)
+    proc = NodeProcess(tmp_path_factory.mktemp("lrcr_node"), {"model": str(lrcr_checkpoint), "threads": 1,
+                                                               "diagnostics_period": 0.2}, domain)
+    try:
+        tester.wait_ready(proc)
+        for sec, steps in ((200, None), (201, 1), (202, 2)):
+            if steps is not None:
+                assert tester.set_parameters("/stereo_node", {"steps": steps})[0].successful
+            msg = tester.reply_to(send(tester, pair, sec), timeout=60)
+            assert msg.delta_d == pytest.approx(1.0 / 16.0) and msg.max_disparity == pytest.approx(30.0)
+            want = by_steps[steps or 2]  # the checkpoint's own default is 2 steps
+            np.testing.assert_allclose(disparity_array(msg), valid_disparity(want.disparity), atol=1e-5)
+            att = disparity_array(tester.reply_to(msg.header.stamp.sec * 1_000_000_000, "attention"))
+            np.testing.assert_allclose(att, want.attention, atol=1e-6)
+    finally:
+        proc.stop()
+        tester.close()
+        print(proc.log())

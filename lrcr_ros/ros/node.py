@@ -13,6 +13,7 @@ Run: ``python -m lrcr_ros stereo_node --ros-args --params-file config/stereo_nod
 from __future__ import annotations
 
 import argparse
+import re
 import threading
 import time
 from dataclasses import dataclass
@@ -334,6 +335,11 @@ def _build_node_class():
     return StereoNode
 
 
+def _rcl_message(exc: BaseException) -> str:
+    """An rcl error without its C source locations (", at /project/src/...c:123")."""
+    return re.sub(r",? at /\S+?:\d+", "", str(exc)).strip()
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.description = ("The ROS 2 stereo node: disparity (stereo_msgs/DisparityImage) and LRCR attention from "
                           "rectified stereo images. Configure it with ROS parameters: --ros-args --params-file "
@@ -346,7 +352,11 @@ def run(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    rclpy.init(args=[NODE_NAME, *getattr(args, "ros_args", [])])
+    ros_args = list(getattr(args, "ros_args", []))
+    try:
+        rclpy.init(args=[NODE_NAME, *ros_args])
+    except Exception as exc:  # noqa: BLE001 - rclpy's RCLError: a bad --ros-args block or params file
+        raise InputError(f"bad ROS arguments ({' '.join(ros_args)}): {_rcl_message(exc)}") from None
     node = None
     try:
         node = _build_node_class()()
