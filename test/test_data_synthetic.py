@@ -181,3 +181,14 @@ def test_evaluation_pair_is_never_a_texture():
     assert "stereo_motorcycle" not in PHOTO_NAMES
     with pytest.raises(ValueError, match="evaluation"):
         load_photo("stereo_motorcycle")
+
+
+def test_preview_montage_tiles_the_views():
+    from lrcr_ros.data.preview import montage
+
+    s = generate_pair(1, SyntheticConfig(**SMALL))
+    image = montage([s, s], full=True)
+    assert image.shape == (2 * 96 + 4, 5 * 128, 3)
+    np.testing.assert_array_equal(image[30:96, :128], s.left[30:])  # below the tile's label
+    np.testing.assert_array_equal(image[30:96, 128:256], s.right[30:])
+    np.testing.assert_array_equal(image[96:100], 255)  # the gap between rows

@@ -40,16 +40,26 @@ class CameraResponse:
                    noise_std=float(rng.uniform(0.0, ranges.noise_std_max)))
 
     def apply(self, rng: np.random.Generator, image: np.ndarray) -> np.ndarray:
-        """Render float32 RGB [0, 255] through this camera to uint8 (blur, gamma, gain, offset, noise)."""
-        img = image.astype(np.float32)
+        """Render float32 RGB [0, 255] through this camera to uint8: blur, then gamma, gain and offset (one
+        look-up table per channel on the rounded image), then noise."""
+        img = image.astype(np.float32, copy=False)
         if self.blur_sigma >= 0.3:
             img = cv2.GaussianBlur(img, (0, 0), self.blur_sigma)
-        if self.gamma != 1.0:
-            img = 255.0 * np.power(np.clip(img / 255.0, 0.0, 1.0), np.float32(self.gamma))
-        img = img * np.asarray(self.gain, np.float32) + np.float32(self.brightness)
-        if self.noise_std > 0:
-            img = img + np.float32(self.noise_std) * rng.standard_normal(img.shape, dtype=np.float32)
-        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        levels = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        if self == IDEAL_CAMERA:
+            return levels
+        response = 255.0 * (np.arange(256, dtype=np.float64) / 255.0) ** self.gamma
+        table = response[:, None] * np.asarray(self.gain)[None, :] + self.brightness  # (256, 3)
+        if self.noise_std <= 0:
+            lut = np.clip(np.rint(table), 0, 255).astype(np.uint8).reshape(256, 1, 3)
+            return cv2.LUT(levels, lut)
+        out = cv2.LUT(levels, table.astype(np.float32).reshape(256, 1, 3))
+        # triangular noise (sum of two uniforms, variance matched): near-Gaussian at a third of the cost
+        noise = rng.random(out.shape, dtype=np.float32)
+        noise += rng.random(out.shape, dtype=np.float32)
+        noise -= np.float32(1.0)
+        out += np.float32(self.noise_std * np.sqrt(6.0)) * noise
+        return np.clip(np.rint(out), 0, 255).astype(np.uint8)
 
 
 IDEAL_CAMERA = CameraResponse()

@@ -109,9 +109,9 @@ def render_view(layers: list[Layer], height: int, width: int, view: str) -> View
         d, src = _layer_disparity_and_source(layer, view, ys, xs)
         z = zbuf[y0:y1, x0:x1]
         closer = _sample_mask(layer, src, ys) & (d >= z)
-        z[closer] = d[closer]
-        owner[y0:y1, x0:x1][closer] = k
-        source_x[y0:y1, x0:x1][closer] = np.broadcast_to(src, d.shape)[closer]
+        np.copyto(z, d, where=closer)
+        np.copyto(owner[y0:y1, x0:x1], k, where=closer)
+        np.copyto(source_x[y0:y1, x0:x1], src, where=closer)
     disparity = np.where(owner >= 0, zbuf, 0).astype(np.float32)
     return ViewRender(owner=owner, disparity=disparity, source_x=source_x, windows=windows)
 
@@ -153,5 +153,5 @@ def shade_layer_textures(layers: list[Layer], render: ViewRender) -> np.ndarray:
         map_y = np.ascontiguousarray(np.broadcast_to((ys_all[y0:y1] + np.float32(oy))[:, None], map_x.shape),
                                      dtype=np.float32)
         colour = cv2.remap(layer.texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
-        image[y0:y1, x0:x1][sel] = colour[sel]
+        np.copyto(image[y0:y1, x0:x1], colour, where=sel[..., None])
     return image

@@ -20,21 +20,31 @@ from scipy import ndimage
 from .planes import bounded_slant, equalized_centres, plane_through
 from .scene import Layer, ViewRender
 from .scene_shapes import domain_width
-from .textures import apply_affine, photo_bank, random_affine, random_texture
+from .textures import apply_affine, available_photos, load_photo, random_affine, random_texture
 
 if TYPE_CHECKING:
     from .synthetic import SyntheticConfig
 
 SEGMENT_MAX_SIDE = 320  # photographs are segmented at this size (once, cached)
 SUPERPIXELS = 150
+# photographs with objects and edges to cut along (nearly flat ones such as moon, cell or hubble_deep_field give
+# grid-like superpixels); they still serve as textures
+REGION_PHOTOS = ("astronaut", "coffee", "chelsea", "rocket", "immunohistochemistry", "camera", "coins", "clock",
+                 "brick", "gravel", "grass")
+
+
+def region_photos() -> tuple[str, ...]:
+    """The photographs of ``REGION_PHOTOS`` that load here."""
+    names = tuple(n for n in REGION_PHOTOS if n in available_photos())
+    return names or available_photos()
 
 
 @functools.lru_cache(maxsize=None)
-def photo_superpixels(index: int) -> np.ndarray:
-    """SLIC superpixels of photograph ``index`` of the bank, uint16 labels at the photograph's size (cached)."""
+def photo_superpixels(name: str) -> np.ndarray:
+    """SLIC superpixels of photograph ``name``, uint16 labels at the photograph's size (cached)."""
     from skimage.segmentation import slic
 
-    photo = photo_bank()[index]
+    photo = load_photo(name)
     h, w = photo.shape[:2]
     scale = min(1.0, SEGMENT_MAX_SIDE / max(h, w))
     small = cv2.resize(photo, (max(1, round(w * scale)), max(1, round(h * scale))), interpolation=cv2.INTER_AREA)
@@ -102,21 +112,23 @@ class PhotoShader:
         h, w = render.owner.shape
         width = self.labels.shape[1]
         x = np.clip(render.source_x, 0, width - 1)
-        x0 = np.floor(x).astype(np.intp)
+        x0 = np.floor(x)
         x1 = np.minimum(x0 + 1, width - 1)
-        t = (x - x0)[..., None]
-        map_y = np.ascontiguousarray(np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)))
-        filler = cv2.remap(self.filler, np.ascontiguousarray(x, np.float32), map_y, cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_REFLECT_101)
+        rows = np.arange(h, dtype=np.intp)[:, None] * width
+        labels = self.labels.ravel()
         own = np.where(render.owner >= 0, self.layer_region[np.maximum(render.owner, 0)], -1)
-        labels, photo = self.labels[:h], self.photo[:h]
-        in0 = (np.take_along_axis(labels, x0, 1) == own) & (own >= 0)
-        in1 = (np.take_along_axis(labels, x1, 1) == own) & (own >= 0)
-        p0 = np.take_along_axis(photo, x0[..., None], 1)
-        p1 = np.take_along_axis(photo, x1[..., None], 1)
-        v0 = np.where(in0[..., None], p0, np.where(in1[..., None], p1, filler))
-        v1 = np.where(in1[..., None], p1, np.where(in0[..., None], p0, filler))
-        return (v0 * (1 - t) + v1 * t).astype(np.float32)
+        in0 = (labels[rows + x0.astype(np.intp)] == own) & (own >= 0)
+        in1 = (labels[rows + x1.astype(np.intp)] == own) & (own >= 0)
+        # both neighbours in the region: interpolate; one: take it; none: the filler
+        photo_x = np.where(in0 & in1, x, np.where(in0, x0, x1)).astype(np.float32)
+        map_y = np.ascontiguousarray(np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)))
+        image = cv2.remap(self.photo, photo_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+        hidden = ~(in0 | in1)
+        if hidden.any():
+            filler = cv2.remap(self.filler, np.ascontiguousarray(x, np.float32), map_y, cv2.INTER_LINEAR,
+                               borderMode=cv2.BORDER_REFLECT_101)
+            np.copyto(image, filler, where=hidden[..., None])
+        return image
 
 
 def _depth_order(rng: np.random.Generator, labels: np.ndarray, n: int) -> np.ndarray:
@@ -137,14 +149,19 @@ def build_region_layers(rng: np.random.Generator, cfg: "SyntheticConfig") -> tup
     height, width, dom_w = cfg.height, cfg.width, domain_width(cfg)
     reach = cfg.max_disparity - cfg.min_disparity  # how far a right view can look behind an occluder
     low, high = float(cfg.min_disparity), float(cfg.max_disparity - 1)
-    bank = photo_bank()
-    index = int(rng.integers(len(bank)))
-    matrix, flip = random_affine(rng, bank[index].shape, height, dom_w, max_rotation_deg=10.0, scale_range=(0.7, 1.5))
-    photo = apply_affine(bank[index], matrix, flip, height, dom_w).astype(np.float32)
-    labels = compact_labels(apply_affine(photo_superpixels(index), matrix, flip, height, dom_w, cv2.INTER_NEAREST))
+    names = region_photos()
+    name = names[int(rng.integers(len(names)))]
+    source = load_photo(name)
+    matrix, flip = random_affine(rng, source.shape, height, dom_w, max_rotation_deg=10.0, scale_range=(1.0, 1.6))
+    photo = apply_affine(source, matrix, flip, height, dom_w).astype(np.float32)
+    labels = compact_labels(apply_affine(photo_superpixels(name), matrix, flip, height, dom_w, cv2.INTER_NEAREST))
     labels = merge_regions(rng, labels, photo, int(rng.integers(cfg.regions_min, cfg.regions_max + 1)))
     n = int(labels.max()) + 1
-    filler = random_texture(rng, height, dom_w, cfg.photo_texture_fraction)
+    # what hidden surface parts look like: mostly another crop of the same photograph (alike, but not matching)
+    if rng.random() < 0.7:
+        filler = apply_affine(source, *random_affine(rng, source.shape, height, dom_w), height, dom_w).astype(np.float32)
+    else:
+        filler = random_texture(rng, height, dom_w, cfg.photo_texture_fraction)
 
     order = _depth_order(rng, labels, n)
     areas = np.bincount(labels[:, :width].ravel(), minlength=n).astype(np.float64)

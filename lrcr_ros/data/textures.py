@@ -49,17 +49,23 @@ def load_photo(name: str) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=1)
-def photo_bank() -> tuple[np.ndarray, ...]:
-    """All photographs of ``PHOTO_NAMES`` that load here (a missing one is skipped, never downloaded)."""
-    photos = []
+def available_photos() -> tuple[str, ...]:
+    """Names of ``PHOTO_NAMES`` that load here (one that would need a download is skipped, never fetched)."""
+    names = []
     for name in PHOTO_NAMES:
         try:
-            photos.append(load_photo(name))
+            load_photo(name)
         except Exception:  # noqa: BLE001 - an image that needs a download is simply not used
             continue
-    if not photos:
+        names.append(name)
+    if not names:
         raise RuntimeError("no scikit-image photograph could be loaded for synthetic textures")
-    return tuple(photos)
+    return tuple(names)
+
+
+def photo_bank() -> tuple[np.ndarray, ...]:
+    """All available photographs, uint8 RGB, in the order of :func:`available_photos`."""
+    return tuple(load_photo(name) for name in available_photos())
 
 
 def random_affine(rng: np.random.Generator, src_shape: tuple[int, ...], height: int, width: int,
