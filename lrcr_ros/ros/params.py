@@ -40,9 +40,9 @@ class ParamSpec:
 STATIC_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("model", "default", "preset name (default, fast, mccnn_wta, ...), a preset .yaml file or a .pt "
               "checkpoint"),
-    ParamSpec("device", "cpu", "torch device: cpu, cuda or cuda:N", choices=None),
-    ParamSpec("max_disparity", 0, "disparity search range in working pixels; 0 keeps the model's (WTA presets "
-              "only can change it)", int_range=(0, 1024)),
+    ParamSpec("device", "cpu", "torch device: cpu, cuda or cuda:N"),
+    ParamSpec("max_disparity", 0, "disparity search range in input pixels; 0 keeps the model's (only WTA "
+              "presets can change it)", int_range=(0, 1024)),
     ParamSpec("threads", 0, "torch CPU threads; 0 keeps torch's default", int_range=(0, 256)),
     ParamSpec("input_scale", 1.0, "downscale factor applied to the input images before inference; outputs are "
               "upsampled back to the input size", float_range=(0.1, 1.0)),
