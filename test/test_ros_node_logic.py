@@ -1,0 +1,127 @@
+"""The stereo node's processing in this process (no DDS traffic): messages are fed to its callbacks and its
+publishers are replaced by recorders. Covers input_scale, approximate sync and the bounded hand-off."""
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from ros_harness import (FOCAL, FRAME_LEFT, FRAME_RIGHT, camera_infos, disparity_array, image_msg,
+                         motorcycle_pair, stamp, write_tiny_preset)
+
+DOMAIN_ID = 48
+H, W = 96, 128
+
+
+class Recorder:
+    def __init__(self, topic: str) -> None:
+        self.topic_name = topic
+        self.messages: list = []
+
+    def publish(self, msg) -> None:
+        self.messages.append(msg)
+
+
+@pytest.fixture(scope="module")
+def context():
+    import rclpy
+
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    yield ctx
+    ctx.try_shutdown()
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return write_tiny_preset(tmp_path_factory.mktemp("preset"))
+
+
+def make_node(context, **params):
+    from rclpy.parameter import Parameter
+
+    from lrcr_ros.ros.node import _build_node_class
+
+    node = _build_node_class()(context=context, parameter_overrides=[Parameter(k, value=v)
+                                                                    for k, v in params.items()])
+    for name in ("pub_disparity", "pub_attention", "pub_depth"):
+        if getattr(node, name) is not None:
+            setattr(node, name, Recorder(name))
+    return node
+
+
+def wait_idle(node, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not node.worker.idle():
+        assert time.monotonic() < deadline, "worker still busy"
+        time.sleep(0.01)
+
+
+def feed(node, pair, st, with_info=True, right_stamp=None):
+    if with_info:
+        li, ri = camera_infos(st, W, H)
+        node._received("left_info", li)
+        node._received("right_info", ri)
+    node._received("left_image", image_msg(pair[0], "rgb8", st, FRAME_LEFT))
+    node._received("right_image", image_msg(pair[1], "rgb8", right_stamp or st, FRAME_RIGHT))
+
+
+def test_input_scale_downscales_inference_and_restores_the_size(context, tiny):
+    torch.set_num_threads(1)
+    from lrcr_ros.pipeline import StereoPipeline, to_gray
+
+    pair = motorcycle_pair(H, W)
+    node = make_node(context, model=str(tiny), threads=1, input_scale=0.5, **{"publish.depth": True})
+    try:
+        feed(node, pair, stamp(5))
+        wait_idle(node)
+        (msg,) = node.pub_disparity.messages
+        disp = disparity_array(msg)
+        assert disp.shape == (H, W)
+        small = [cv2.resize(to_gray(img, "rgb"), (W // 2, H // 2), interpolation=cv2.INTER_AREA) for img in pair]
+        ref = StereoPipeline.from_model(str(tiny), threads=1)(*small, channel_order="gray", right_view=False)
+        want = cv2.resize(ref.disparity, (W, H), interpolation=cv2.INTER_LINEAR) * 2.0
+        np.testing.assert_allclose(disp, np.where(want >= 0, want, -1.0), atol=1e-3)
+        # 8 levels at a quarter of the input resolution: 0..7 working pixels = 0..28 input pixels
+        assert (msg.max_disparity, msg.delta_d, msg.f) == (28.0, 0.125, FOCAL)
+        (depth,) = node.pub_depth.messages
+        assert disparity_array(depth).shape == (H, W)
+    finally:
+        node.destroy_node()
+
+
+def test_approximate_sync_pairs_close_stamps_only(context, tiny):
+    pair = motorcycle_pair(H, W)
+    node = make_node(context, model=str(tiny), threads=1, approximate_sync=True,
+                     approximate_sync_tolerance_seconds=0.01)
+    try:
+        feed(node, pair, stamp(7, 0), with_info=False, right_stamp=stamp(7, 4_000_000))  # 4 ms apart: a set
+        wait_idle(node)
+        feed(node, pair, stamp(8, 0), with_info=False, right_stamp=stamp(8, 30_000_000))  # 30 ms: no set
+        wait_idle(node)
+        assert [m.header.stamp.sec for m in node.pub_disparity.messages] == [7]
+        assert node.pub_disparity.messages[0].header.frame_id == FRAME_LEFT
+        assert (node.pub_disparity.messages[0].f, node.pub_disparity.messages[0].t) == (0.0, 0.0)
+    finally:
+        node.destroy_node()
+
+
+def test_exact_sync_and_bounded_hand_off(context, tiny):
+    pair = motorcycle_pair(H, W)
+    node = make_node(context, model=str(tiny), threads=1, queue_size=2)
+    try:
+        feed(node, pair, stamp(1, 0), right_stamp=stamp(1, 1))  # 1 ns apart: no exact set
+        # a burst: sets arrive faster than the worker runs; only the one in progress and the newest survive
+        for sec in range(10, 20):
+            feed(node, pair, stamp(sec))
+        wait_idle(node)
+        published = [m.header.stamp.sec for m in node.pub_disparity.messages]
+        assert published[-1] == 19 and published == sorted(published) and 1 not in published
+        assert node.worker.dropped == 10 - len(published)
+        assert len(published) <= 3
+        assert max(node.sync.pending().values()) <= 2
+    finally:
+        node.destroy_node()
