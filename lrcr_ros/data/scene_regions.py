@@ -140,7 +140,7 @@ def _depth_order(rng: np.random.Generator, labels: np.ndarray, n: int) -> np.nda
     angle = rng.uniform(0, 2 * np.pi)
     trend = np.cos(angle) * cx + np.sin(angle) * cy
     trend = (trend - trend.min()) / max(float(np.ptp(trend)), 1e-6)
-    mix = rng.uniform(0.3, 1.0)
+    mix = rng.uniform(0.5, 1.0)
     return np.argsort(mix * trend + (1 - mix) * rng.random(n))
 
 
