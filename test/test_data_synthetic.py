@@ -60,9 +60,9 @@ def test_left_and_right_disparities_are_consistent(mode):
     for seed in range(3):
         s = generate_pair(seed, cfg)
         seen = interp_rows(s.disparity_right, xs - s.disparity)
-        np.testing.assert_allclose(seen[s.valid_noc], s.disparity[s.valid_noc], atol=1e-3)
+        np.testing.assert_allclose(seen[s.valid_noc], s.disparity[s.valid_noc], atol=2e-4)
         back = interp_rows(s.disparity, xs + s.disparity_right)
-        np.testing.assert_allclose(back[s.valid_noc_right], s.disparity_right[s.valid_noc_right], atol=1e-3)
+        np.testing.assert_allclose(back[s.valid_noc_right], s.disparity_right[s.valid_noc_right], atol=2e-4)
         # occluded left pixels (their match lies inside the right image) are hidden by a NEARER surface there
         pos = xs - s.disparity
         inside = (pos >= 0) & (pos <= cfg.width - 1)
@@ -152,7 +152,7 @@ def test_sequence_moves_smoothly_and_is_reproducible():
     xs = np.arange(cfg.width, dtype=np.float32)[None, :]
     last = frames[-1]
     np.testing.assert_allclose(interp_rows(last.disparity_right, xs - last.disparity)[last.valid_noc],
-                               last.disparity[last.valid_noc], atol=1e-3)
+                               last.disparity[last.valid_noc], atol=2e-4)
 
 
 def test_dataset_items_are_stable_and_distinct():

@@ -71,11 +71,15 @@ def _layer_disparity_and_source(layer: Layer, view: str, ys: np.ndarray, xs: np.
                                 ) -> tuple[np.ndarray, np.ndarray]:
     """Disparity of ``layer`` at the window's pixels in ``view`` and the left column of those surface points."""
     a, b, c = layer.image_plane()
-    base = (np.float32(b) * ys[:, None] + np.float32(c)) + np.float32(a) * xs[None, :]
+    # the plane relative to the window's first pixel keeps float32 exact to ~1e-5 px on large images
+    x0, y0 = float(xs[0]), float(ys[0])
+    scale = 1.0 if view == "left" else 1.0 / (1.0 - a)
+    origin = np.float32((a * x0 + b * y0 + c) * scale)
+    base = (np.float32(b * scale) * (ys - np.float32(y0))[:, None] + origin) \
+        + np.float32(a * scale) * (xs - np.float32(x0))[None, :]
     if view == "left":
         return base, np.broadcast_to(xs[None, :], base.shape)
-    d = base / np.float32(1.0 - a)
-    return d, xs[None, :] + d
+    return base, xs[None, :] + base
 
 
 def _sample_mask(layer: Layer, src_x: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -127,7 +131,7 @@ def visible_in_other_view(this: ViewRender, other: ViewRender, view: str) -> np.
     xs = np.arange(w, dtype=np.float32)[None, :]
     pos = xs - this.disparity if view == "left" else xs + this.disparity
     x0 = np.floor(pos)
-    x1 = np.where(pos - x0 > 1e-4, x0 + 1, x0)
+    x1 = np.where(pos > x0, x0 + 1, x0)
     inside = (x0 >= 0) & (x1 <= w - 1)
     i0 = np.clip(x0, 0, w - 1).astype(np.intp)
     i1 = np.clip(x1, 0, w - 1).astype(np.intp)
