@@ -16,7 +16,8 @@ from torch import Tensor
 from .errors import InputError
 from .model.comparative import consistency_error, induced_disparities
 from .model.disparity import parabola_subpixel, winner_takes_all
-from .model.postprocess import PostProcessConfig, filter_disparity, upsample_disparity, upsample_map
+from .model.postprocess import (PostProcessConfig, filter_disparity, left_right_fill, upsample_disparity,
+                               upsample_map)
 from .model.stereo_model import StereoModel, load_stereo_model
 from .presets import Preset, resolve_model
 
@@ -197,7 +198,7 @@ class StereoPipeline:
         size = tuple(guides[0].shape)
         timings: dict[str, float] = {"preprocess": _ms(t0)}
         t = time.perf_counter()
-        feats = self.model.cost_net.features(torch.cat([tl, tr], 0))
+        feats = self.model.features(tl, tr)
         timings["features"] = _ms(t)
         t = time.perf_counter()
         vol_l, vol_r = self.model.volumes_from_features(feats)
@@ -226,7 +227,7 @@ class StereoPipeline:
             if pp.subpixel:
                 d_l, d_r = parabola_subpixel(vol_l, d_l), parabola_subpixel(vol_r, d_r)
             i_l, i_r = induced_disparities(d_l, d_r)
-            return [(d_l, d_r, consistency_error(d_l, i_l), consistency_error(d_r, i_r))]
+            return [self._lr_fill(d_l, d_r, consistency_error(d_l, i_l), consistency_error(d_r, i_r))]
         out = self.model.refine(vol_l, vol_r, steps=steps, early_exit=self.early_exit)
         results = []
         for k in range(out.steps_run):
@@ -235,8 +236,17 @@ class StereoPipeline:
                 c_l, c_r = out.costs_left[k], out.costs_right[k]
                 d_l = parabola_subpixel(c_l, winner_takes_all(c_l))
                 d_r = parabola_subpixel(c_r, winner_takes_all(c_r))
-            results.append((d_l, d_r, out.attention_left[k], out.attention_right[k]))
+            results.append(self._lr_fill(d_l, d_r, out.attention_left[k], out.attention_right[k]))
         return results
+
+    def _lr_fill(self, d_l: Tensor, d_r: Tensor, a_l: Tensor, a_r: Tensor) -> tuple[Tensor, ...]:
+        """The left-right check and background filling of both views, when switched on."""
+        pp = self.postprocess
+        if not pp.lr_check:
+            return d_l, d_r, a_l, a_r
+        i_l, i_r = induced_disparities(d_l, d_r)
+        return (left_right_fill(d_l, i_l, pp.lr_threshold, "left"),
+                left_right_fill(d_r, i_r, pp.lr_threshold, "right"), a_l, a_r)
 
     def _finish(self, step: tuple[Tensor, ...], size: tuple[int, int], guides: tuple[np.ndarray, np.ndarray],
                 right_view: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

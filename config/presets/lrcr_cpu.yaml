@@ -13,4 +13,5 @@ aggregation: {enabled: true, p1: 0.4, p2: 4.0, gradient_scale: 0.5}
 lrcr: {hidden: [16, 16, 16, 16], head_channels: 64, steps: 5, variant: full, residual: true, share_views: true,
        regression: local, local_radius: 2, normalize_input: true, comparative_channels: 16}
 weights: null
+pad_borders: true
 postprocess: {subpixel: true, median: true, bilateral: true}

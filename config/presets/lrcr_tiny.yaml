@@ -11,4 +11,5 @@ aggregation: {enabled: true, p1: 0.4, p2: 4.0, gradient_scale: 0.5}
 lrcr: {hidden: [8, 8, 8, 8], head_channels: 16, steps: 3, variant: full, residual: true, share_views: true,
        regression: local, normalize_input: true}
 weights: null
+pad_borders: true
 postprocess: {subpixel: true, median: true, bilateral: false}

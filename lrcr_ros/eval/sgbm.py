@@ -4,6 +4,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ..model.postprocess import fill_holes_from_left
+
 
 def sgbm_matcher(max_disparity: int, block_size: int = 5) -> cv2.StereoSGBM:
     """StereoSGBM 3-way, the given block size, ``max_disparity`` rounded up to a multiple of 16.
@@ -30,19 +32,6 @@ def _gray_u8(img: np.ndarray) -> np.ndarray:
         lo, hi = float(x.min()), float(x.max())
         x = ((x - lo) / (hi - lo if hi > lo else 1.0) * 255.0).round().astype(np.uint8)
     return x
-
-
-def fill_holes_from_left(disp: np.ndarray) -> np.ndarray:
-    """Replace each invalid pixel by the nearest valid value to its left in the row (0 where none)."""
-    out = disp.copy()
-    invalid = ~np.isfinite(out)
-    h, w = out.shape
-    idx = np.where(~invalid, np.arange(w)[None, :], 0)
-    np.maximum.accumulate(idx, axis=1, out=idx)
-    filled = out[np.arange(h)[:, None], idx]
-    first_valid = (~invalid).cumsum(axis=1) > 0
-    out[invalid] = np.where(first_valid, filled, 0.0)[invalid]
-    return out
 
 
 def sgbm_disparity(left: np.ndarray, right: np.ndarray, max_disparity: int, block_size: int = 5,

@@ -12,9 +12,16 @@ from torch import Tensor
 
 @dataclass
 class PostProcessConfig:
-    """Each step is switchable; sub-pixel enhancement itself lives in :mod:`lrcr_ros.model.disparity`."""
+    """Each step is switchable; sub-pixel enhancement itself lives in :mod:`lrcr_ros.model.disparity`.
+
+    ``lr_check``: pixels whose left and right disparities disagree by more than ``lr_threshold`` (working
+    resolution pixels) are refilled from their nearest consistent neighbour towards the background side (left
+    in the left view, right in the right view), the classic occlusion filling.
+    """
 
     subpixel: bool = True
+    lr_check: bool = False
+    lr_threshold: float = 1.0
     median: bool = True
     median_size: int = 5
     bilateral: bool = True
@@ -89,3 +96,32 @@ def filter_disparity(disp: np.ndarray, guide: np.ndarray, cfg: PostProcessConfig
         out = joint_bilateral_filter(out, guide, cfg.bilateral_radius, cfg.bilateral_sigma_space,
                                      cfg.bilateral_sigma_intensity)
     return out
+
+
+
+def _fill_rows_from_left(a: np.ndarray) -> np.ndarray:
+    """Non-finite pixels take the nearest finite value to their left; those with none stay non-finite."""
+    invalid = ~np.isfinite(a)
+    idx = np.where(invalid, 0, np.arange(a.shape[1])[None, :])
+    np.maximum.accumulate(idx, axis=1, out=idx)
+    return np.where(invalid, a[np.arange(a.shape[0])[:, None], idx], a)
+
+
+def fill_holes_from_left(disp: np.ndarray) -> np.ndarray:
+    """Replace each non-finite pixel by the nearest finite value to its left in the row; holes at the start of
+    a row take the nearest finite value to their right (0 in a row without any)."""
+    out = _fill_rows_from_left(np.asarray(disp, np.float32))
+    out = _fill_rows_from_left(out[:, ::-1])[:, ::-1]
+    return np.ascontiguousarray(np.where(np.isfinite(out), out, 0.0).astype(np.float32))
+
+
+def left_right_fill(disp: Tensor, induced: Tensor, threshold: float, view: str) -> Tensor:
+    """Refill (1, 1, h, w) ``disp`` where ``|disp - induced| > threshold`` from the background side: from the
+    left in the left view, from the right in the right view (see :class:`PostProcessConfig`)."""
+    bad = (disp - induced).abs() > threshold
+    if not bool(bad.any()):
+        return disp
+    arr = disp[0, 0].detach().cpu().numpy().copy()
+    arr[bad[0, 0].cpu().numpy()] = np.nan
+    filled = fill_holes_from_left(arr) if view == "left" else fill_holes_from_left(arr[:, ::-1])[:, ::-1]
+    return torch.from_numpy(np.ascontiguousarray(filled)).to(disp)[None, None]

@@ -4,6 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ..checkpoint import read_checkpoint
@@ -43,11 +44,30 @@ class StereoModel(nn.Module):
     def num_disparities(self) -> int:
         return self.preset.num_disparities
 
+    @property
+    def border_padding(self) -> int:
+        """Columns replicated on each side before matching (``pad_borders``): the disparity range."""
+        return self.num_disparities if self.preset.pad_borders else 0
+
     def volumes(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
         """(B, 1, h, w) standardised images -> both views' (B, D, h, w) cost volumes (one feature pass a view),
         aggregated when the preset asks for it."""
-        vol_l, vol_r = self.volumes_from_features(self.cost_net.features(torch.cat([left, right], 0)))
+        vol_l, vol_r = self.volumes_from_features(self.features(left, right))
         return self.aggregate(vol_l, vol_r, left, right)
+
+    def features(self, left: Tensor, right: Tensor) -> Tensor:
+        """Features of the left then the right images, stacked on dim 0.
+
+        With ``pad_borders`` both images are first extended by the disparity range on each side (border columns
+        replicated), as OpenCV's StereoSGBM users do: pixels whose partner lies outside the other image then get
+        ordinary, uninformative costs instead of a forbidden range, and aggregation carries the disparity of
+        their neighbours into them. :meth:`volumes_from_features` crops the padding off again.
+        """
+        images = torch.cat([left, right], 0)
+        pad = self.border_padding
+        if pad:
+            images = F.pad(images, (pad, pad, 0, 0), mode="replicate")
+        return self.cost_net.features(images)
 
     def aggregate(self, vol_l: Tensor, vol_r: Tensor, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
         """Semi-global aggregation of both volumes (guided by each view's image), if enabled; else unchanged."""
@@ -60,7 +80,12 @@ class StereoModel(nn.Module):
     def volumes_from_features(self, features: Tensor) -> tuple[Tensor, Tensor]:
         """Features of the left views then the right views, stacked on dim 0 -> both views' cost volumes."""
         b = features.shape[0] // 2
-        return cost_volumes(self.cost_net, features[:b], features[b:], self.num_disparities, self.preset.cost_head)
+        vol_l, vol_r = cost_volumes(self.cost_net, features[:b], features[b:], self.num_disparities,
+                                    self.preset.cost_head)
+        pad = self.border_padding
+        if pad:
+            vol_l, vol_r = vol_l[..., pad:-pad].contiguous(), vol_r[..., pad:-pad].contiguous()
+        return vol_l, vol_r
 
     def refine(self, vol_l: Tensor, vol_r: Tensor, steps: int | None = None,
                early_exit: float | None = None) -> LRCROutput:

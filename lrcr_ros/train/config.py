@@ -98,4 +98,4 @@ def synthetic_config(cfg: TrainConfig, max_disparity: int):
 
     fields = {"height": cfg.data.height, "width": cfg.data.width, "max_disparity": int(max_disparity),
               **cfg.data.synthetic}
-    return SyntheticConfig(**fields)
+    return SyntheticConfig.from_dict(fields)

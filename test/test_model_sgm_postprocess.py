@@ -1,0 +1,99 @@
+"""Values of semi-global aggregation, border padding, the left-right check and hole filling."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from lrcr_ros.model.disparity import winner_takes_all
+from lrcr_ros.model.postprocess import fill_holes_from_left, joint_bilateral_filter, left_right_fill
+from lrcr_ros.model.sgm import SGMConfig, _aggregate_rows, sgm_aggregate
+from lrcr_ros.model.stereo_model import StereoModel
+from lrcr_ros.presets import Preset
+
+
+def test_zero_penalties_leave_the_volume_unchanged():
+    cost = torch.rand(1, 5, 6, 7)
+    out = sgm_aggregate(cost, SGMConfig(enabled=True, p1=0.0, p2=0.0))
+    assert torch.allclose(out, cost, atol=1e-6)
+
+
+def test_one_pass_by_hand():
+    # one scanline, 3 disparities, 2 columns: L(x1, d) = C(x1, d) + min(L(x0, d), L(x0, d+-1) + P1, min L(x0) + P2)
+    # - min L(x0)
+    c = torch.tensor([[[0.0, 1.0], [2.0, 0.0], [3.0, 5.0]]])  # (N=1, D=3, W=2)
+    p1, p2 = 0.5, 1.5
+    out = _aggregate_rows(c, p1, torch.full((1, 2), p2))
+    prev = [0.0, 2.0, 3.0]
+    m = min(prev)
+    expect = [1.0 + min(prev[0], prev[1] + p1, m + p2) - m,
+              0.0 + min(prev[1], min(prev[0], prev[2]) + p1, m + p2) - m,
+              5.0 + min(prev[2], prev[1] + p1, m + p2) - m]
+    assert out[0, :, 0].tolist() == [0.0, 2.0, 3.0]
+    assert out[0, :, 1].tolist() == pytest.approx(expect)
+
+
+def test_smoothness_removes_an_isolated_outlier():
+    d_true, dnum = 3, 8
+    cost = torch.ones(1, dnum, 9, 9)
+    cost[:, d_true] = 0.0
+    cost[:, 6, 4, 4] = -0.3  # one pixel prefers disparity 6, slightly
+    assert winner_takes_all(cost)[0, 0, 4, 4] == 6
+    agg = sgm_aggregate(cost, SGMConfig(enabled=True, p1=0.2, p2=1.0))
+    assert (winner_takes_all(agg) == d_true).all()
+
+
+def test_edge_aware_penalty_is_smaller_across_image_edges():
+    from lrcr_ros.model.sgm import _edge_penalty
+
+    guide = torch.zeros(1, 1, 2, 4)
+    guide[..., 2:] = 3.0
+    pen = _edge_penalty(guide, 2.0, 1.0, -1)
+    assert pen[0, 0, 2] == pytest.approx(2.0 / (1 + 3.0)) and pen[0, 0, 1] == pytest.approx(2.0)
+
+
+def test_fill_holes_from_left_values():
+    row = np.array([[np.nan, 5.0, np.nan, np.nan, 2.0, np.nan], [np.nan] * 6], np.float32)
+    out = fill_holes_from_left(row)
+    assert out[0].tolist() == [5.0, 5.0, 5.0, 5.0, 2.0, 2.0]  # the leading hole takes its right neighbour
+    assert out[1].tolist() == [0.0] * 6
+
+
+def test_left_right_fill_replaces_only_inconsistent_pixels():
+    disp = torch.tensor([[[[4.0, 4.0, 9.0, 4.0]]]])
+    induced = torch.tensor([[[[4.0, 4.2, 4.0, 4.0]]]])
+    out = left_right_fill(disp, induced, 1.0, "left")
+    assert out.flatten().tolist() == [4.0, 4.0, 4.0, 4.0]
+    disp_r = torch.tensor([[[[4.0, 9.0, 2.0, 2.0]]]])
+    out_r = left_right_fill(disp_r, torch.tensor([[[[4.0, 2.0, 2.0, 2.0]]]]), 1.0, "right")
+    assert out_r.flatten().tolist() == [4.0, 2.0, 2.0, 2.0]  # the right view fills from its right
+
+
+def test_joint_bilateral_keeps_an_image_aligned_step_sharp():
+    guide = np.zeros((8, 12), np.float32)
+    guide[:, 6:] = 1.0
+    disp = np.where(guide > 0, 10.0, 2.0).astype(np.float32)
+    noisy = disp + np.random.default_rng(0).normal(0, 0.3, disp.shape).astype(np.float32)
+    out = joint_bilateral_filter(noisy, guide, radius=2, sigma_space=2.0, sigma_intensity=0.1)
+    assert np.abs(out - disp).max() < 0.6  # no blending across the edge
+    assert np.abs(out - disp).mean() < np.abs(noisy - disp).mean()
+
+
+def test_border_padding_changes_only_the_border_columns():
+    base = {"name": "p", "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"}, "cost_head": "fast",
+            "max_disparity": 8, "scale": 1.0, "method": "wta"}
+    plain = StereoModel(Preset.from_dict(base))
+    padded = StereoModel(Preset.from_dict({**base, "pad_borders": True}))
+    rng = torch.Generator().manual_seed(0)
+    img = torch.randn(1, 1, 24, 48, generator=rng)
+    right = torch.roll(img, -3, dims=-1)
+    with torch.no_grad():
+        vl0, vr0 = plain.volumes(img, right)
+        vl1, vr1 = padded.volumes(img, right)
+    assert vl1.shape == vl0.shape == (1, 8, 24, 48)
+    # away from both borders (disparity range + the 5 px receptive field), the volumes are identical
+    inner = slice(8 + 5, 48 - 8 - 5)
+    assert torch.allclose(vl0[..., inner], vl1[..., inner], atol=1e-5)
+    assert torch.allclose(vr0[..., inner], vr1[..., inner], atol=1e-5)
+    # at the left border the padded volume has ordinary costs where the plain one forbids the disparity
+    assert (vl0[0, 7, :, :7] == 1.0).all() and (vl1[0, 7, :, :7] < 1.0).any()
