@@ -144,7 +144,7 @@ def _build_node_class():
             for slot, topic in INPUT_TOPICS.items():
                 msg_type = Image if slot.endswith("image") else CameraInfo
                 events = SubscriptionEventCallbacks(
-                    incompatible_qos=lambda status, topic=topic: self._incompatible_qos(topic, status))
+                    incompatible_qos=lambda status, slot=slot: self._incompatible_qos(slot, status))
                 self.subscriptions_by_slot[slot] = self.create_subscription(
                     msg_type, topic, lambda msg, slot=slot: self._received(slot, msg), in_qos,
                     event_callbacks=events)
@@ -202,10 +202,12 @@ def _build_node_class():
                                              found["left_info"].msg if "left_info" in found else None,
                                              found["right_info"].msg if "right_info" in found else None, now))
 
-        def _incompatible_qos(self, topic: str, status: Any) -> None:
+        def _incompatible_qos(self, slot: str, status: Any) -> None:
+            topic = self.subscriptions_by_slot[slot].topic_name if slot in self.subscriptions_by_slot else slot
+            policy = str(status.last_policy_kind).rsplit("_POLICY_", 1)[-1].lower()
             self.get_logger().error(
                 f"a publisher on {topic} offers QoS incompatible with this node's {self.cfg['input_qos']} "
-                f"subscription, so none of its messages arrive (policy id {status.last_policy_kind}); "
+                f"subscription ({policy}), so none of its messages arrive; "
                 + ("set input_qos:=sensor_data" if self.reliable_inputs else "check the publisher's QoS"))
 
         def _check_silence(self) -> None:
