@@ -166,3 +166,51 @@ def test_sample_source_starts_with_motorcycle(tmp_path: Path) -> None:
     assert all(f.left.shape == (*sources.SAMPLE_SYNTHETIC_SIZE, 3) for f in frames[n_moto:])
     assert all(f.valid is not None and 0.5 < f.valid.mean() < 1.0 for f in frames[:n_moto])
     assert not np.array_equal(frames[n_moto].left, frames[n_moto + 1].left)  # a moving sequence, not a still
+
+
+def test_kitti_and_middlebury_folders(tmp_path: Path) -> None:
+    """Tiny fixtures in the real on-disk layouts, through the dataset readers, with their calibrations."""
+    from lrcr_ros.data.formats import write_kitti_disparity, write_pfm
+
+    rng = np.random.default_rng(3)
+    kitti = tmp_path / "kitti" / "training"
+    for sub in ("image_2", "image_3", "disp_occ_0", "calib_cam_to_cam"):
+        (kitti / sub).mkdir(parents=True)
+    gt = np.where(rng.random((H, W)) > 0.5, rng.uniform(1, 30, (H, W)), 0).astype(np.float32)
+    for k in range(2):
+        cv2.imwrite(str(kitti / "image_2" / f"00000{k}_10.png"), rng.integers(0, 255, (H, W, 3), np.uint8))
+        cv2.imwrite(str(kitti / "image_3" / f"00000{k}_10.png"), rng.integers(0, 255, (H, W, 3), np.uint8))
+        write_kitti_disparity(kitti / "disp_occ_0" / f"00000{k}_10.png", gt)
+        (kitti / "calib_cam_to_cam" / f"00000{k}.txt").write_text(
+            "P_rect_02: 721.5 0 609.6 44.86 0 721.5 172.9 0.2164 0 0 1 0.002746\n"
+            "P_rect_03: 721.5 0 609.6 -339.5 0 721.5 172.9 2.2 0 0 1 0.002733\n")
+    assert run_command("make_bag", ["--source", "kitti2015", "--root", str(tmp_path / "kitti"),
+                                    "--output", str(tmp_path / "kb")]) == 0
+    got = read_back(tmp_path / "kb")
+    assert len(got["/left/image_rect"]) == 2
+    ri = got["/right/camera_info"][0][1]
+    assert M.calibration_from_infos(None, ri).t == pytest.approx((44.86 + 339.5) / 721.5)
+    disp, valid = M.decode_ground_truth(got["/gt/disparity"][1][1], M.DISPARITY)
+    np.testing.assert_array_equal(valid, gt > 0)
+    np.testing.assert_allclose(disp[valid], gt[gt > 0], atol=1 / 256)
+
+    scene = tmp_path / "mb" / "Toy-perfect"
+    scene.mkdir(parents=True)
+    cv2.imwrite(str(scene / "im0.png"), rng.integers(0, 255, (2 * H, 2 * W, 3), np.uint8))
+    cv2.imwrite(str(scene / "im1.png"), rng.integers(0, 255, (2 * H, 2 * W, 3), np.uint8))
+    full = np.full((2 * H, 2 * W), 40.0, np.float32)
+    full[:10] = np.inf
+    write_pfm(scene / "disp0GT.pfm", full)
+    (scene / "calib.txt").write_text("cam0=[1000 0 120.5; 0 1000 90.5; 0 0 1]\ncam1=[1000 0 150.5; 0 1000 90.5; 0 0 1]\n"
+                                     "doffs=30\nbaseline=150.0\nwidth=320\nheight=240\nndisp=64\n")
+    assert run_command("make_bag", ["--source", "middlebury2014", "--root", str(tmp_path / "mb"), "--resize", "0.5",
+                                    "--storage", "sqlite3", "--output", str(tmp_path / "mbb")]) == 0
+    got = read_back(tmp_path / "mbb")
+    img = got["/left/image_rect"][0][1]
+    assert (img.height, img.width) == (H, W)
+    li, ri = got["/left/camera_info"][0][1], got["/right/camera_info"][0][1]
+    assert li.p[0] == pytest.approx(500.0) and li.p[2] == pytest.approx(60.0)  # (120.5 + 0.5) / 2 - 0.5
+    assert ri.p[2] - li.p[2] == pytest.approx(15.0) and ri.p[3] == pytest.approx(-500.0 * 0.15)
+    disp, valid = M.decode_ground_truth(got["/gt/disparity"][0][1], M.DISPARITY)
+    assert not valid[:5].any() and valid[5:].all() and np.all(disp[valid] == 20.0)  # 40 px at half size
+    assert got["/gt/disparity"][0][1].max_disparity == pytest.approx(32.0)

@@ -123,3 +123,11 @@ def test_no_running_node_is_one_clear_message(setup: dict, tmp_path: Path) -> No
         replay_bag(setup["bag"], tmp_path / "x", use_running_node=True, node_namespace="/nobody",
                    startup_timeout=2.0, progress=False)
     assert time.monotonic() - start < 30 and not (tmp_path / "x").exists()
+
+
+def test_node_that_cannot_start_is_one_clear_message(setup: dict, tmp_path: Path) -> None:
+    with pytest.raises(InputError) as err:
+        replay_bag(setup["bag"], tmp_path / "y", model="no_such_preset", startup_timeout=120.0, progress=False)
+    text = str(err.value)
+    assert text.startswith("stereo_node exited (code") and "no_such_preset" in text
+    assert not (tmp_path / "y").exists()

@@ -37,6 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_topic_arguments(p)
     p.add_argument("--model", default="default", help="preset name, preset .yaml or .pt checkpoint")
     p.add_argument("--steps", type=int, help="recurrent steps T (LRCR presets)")
+    p.add_argument("--max-disparity", type=int, help="disparity range in input pixels (WTA presets only)")
     p.add_argument("--frames", type=int, help="evaluate only the first N frames")
     p.add_argument("--figure-frames", help="comma-separated frame indices for the montage (default: first, "
                    "middle, last)")
@@ -80,7 +81,7 @@ def _progress(total: int, enabled: bool, desc: str) -> Any:
 
 
 def evaluate_bag(bag_path: str | Path, output: str | Path, *, model: str = "default", steps: int | None = None,
-                 frames: int | None = None, figure_frames: str | None = None, sgbm: bool = True,
+                 max_disparity: int | None = None, frames: int | None = None, figure_frames: str | None = None, sgbm: bool = True,
                  device: str = "cpu", threads: int | None = None, storage: str = "mcap", overwrite: bool = False,
                  progress: bool = True, **topic_args: str | None) -> dict[str, Any]:
     """Run bag_eval; returns the report (also written to ``output``)."""
@@ -90,7 +91,8 @@ def evaluate_bag(bag_path: str | Path, output: str | Path, *, model: str = "defa
     with staged:
         bag, topics, plan = open_stream(bag_path, frames, **topic_args)
         with bag:
-            pipe = StereoPipeline.from_model(model, device=device, steps=steps, threads=threads)
+            pipe = StereoPipeline.from_model(model, device=device, max_disparity=max_disparity, steps=steps,
+                                             threads=threads)
             fields = disparity_fields(pipe)
             recorder = RunRecorder(fields.max_disparity, pick_frames(figure_frames, len(plan.stamps)), sgbm)
             staged.work.mkdir(parents=True)
@@ -158,7 +160,8 @@ def topic_args(args: argparse.Namespace) -> dict[str, str | None]:
 
 
 def run(args: argparse.Namespace) -> int:
-    report = evaluate_bag(args.bag, args.output, model=args.model, steps=args.steps, frames=args.frames,
+    report = evaluate_bag(args.bag, args.output, model=args.model, steps=args.steps,
+                          max_disparity=args.max_disparity, frames=args.frames,
                           figure_frames=args.figure_frames, sgbm=not args.no_sgbm, device=args.device,
                           threads=args.threads, storage=args.storage, overwrite=args.overwrite,
                           progress=True, **topic_args(args))

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
+
 
 @dataclass
 class FigureFrame:
@@ -50,7 +52,10 @@ def pick_frames(spec: str | None, count: int) -> list[int]:
         for part in spec.split(","):
             part = part.strip()
             if part:
-                i = int(part)
+                try:
+                    i = int(part)
+                except ValueError:
+                    raise InputError(f"--figure-frames takes comma-separated frame indices, not {spec!r}") from None
                 i = i + count if i < 0 else i
                 if 0 <= i < count and i not in out:
                     out.append(i)

@@ -20,7 +20,8 @@ import numpy as np
 from ..errors import InputError
 from . import messages as M
 from .output import STORAGES, BagWriter, StagedOutput
-from .sources import SourceFrame, dataset_frames, pair_frames, sample_frames, synthetic_frames
+from .sources import (SourceFrame, dataset_frames, pair_frames, sample_frames, scale_frame,
+                      synthetic_frames)
 
 SOURCES = ("pairs", "sample", "synthetic", "kitti2015", "sceneflow", "middlebury2014")
 DEFAULT_START_TIME = 1_700_000_000.0  # a fixed epoch second, so the same command writes the same bag
@@ -35,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start-time", type=float, default=DEFAULT_START_TIME,
                    help=f"stamp of the first frame, seconds since the epoch (default {DEFAULT_START_TIME:.0f})")
     p.add_argument("--frames", type=int, help="at most this many frames")
+    p.add_argument("--resize", type=float, default=1.0,
+                   help="scale images, ground truth and calibration by this factor (e.g. 0.25 for full-size "
+                   "Middlebury, as scikit-image's Motorcycle); default 1")
     p.add_argument("--overwrite", action="store_true", help="replace --output if it exists")
     g = p.add_argument_group("pairs (--source pairs)")
     g.add_argument("--left-glob", help="left images, e.g. 'DIR/*_left.png' (matched to the right in sorted order)")
@@ -157,7 +161,12 @@ def frames_for(args: argparse.Namespace) -> Iterable[SourceFrame]:
 
 
 def run(args: argparse.Namespace) -> int:
-    summary = write_bag(frames_for(args), args.output, args.storage, args.prefix, args.rate, args.start_time,
+    if not 0.05 <= args.resize <= 1.0:
+        raise InputError(f"--resize must be in [0.05, 1], got {args.resize}")
+    frames = frames_for(args)
+    if args.resize != 1.0:
+        frames = (scale_frame(f, args.resize) for f in frames)
+    summary = write_bag(frames, args.output, args.storage, args.prefix, args.rate, args.start_time,
                         args.frames, args.overwrite, progress=sys.stderr.isatty())
     print(f"make_bag: wrote {summary.frames} frames ({summary.with_gt} with ground truth) to {summary.path} "
           f"[{summary.storage}]")

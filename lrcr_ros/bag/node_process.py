@@ -12,7 +12,7 @@ import yaml
 
 
 def replay_params(model: str, steps: int | None, threads: int | None, device: str, right: bool = True,
-                  depth: bool = True, queue_size: int = 10) -> dict[str, Any]:
+                  depth: bool = True, queue_size: int = 10, max_disparity: int | None = None) -> dict[str, Any]:
     """Node parameters for a replay: reliable inputs (no message lost on the way in), all image outputs."""
     params: dict[str, Any] = {"model": model, "device": device, "input_qos": "reliable",
                               "queue_size": int(queue_size),
@@ -22,6 +22,8 @@ def replay_params(model: str, steps: int | None, threads: int | None, device: st
         params["steps"] = int(steps)
     if threads:
         params["threads"] = int(threads)
+    if max_disparity:
+        params["max_disparity"] = int(max_disparity)
     return params
 
 

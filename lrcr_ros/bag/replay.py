@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +46,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="do not start a stereo_node: replay into the one already running in --node-namespace")
     p.add_argument("--model", default="default", help="preset, preset .yaml or .pt for the node bag_replay starts")
     p.add_argument("--steps", type=int, help="recurrent steps T of the started node")
+    p.add_argument("--max-disparity", type=int, help="disparity range of the started node (WTA presets only)")
     p.add_argument("--threads", type=int, help="torch CPU threads of the started node")
     p.add_argument("--device", default="cpu", help="device of the started node (cpu, cuda)")
     p.add_argument("--params-file", help="extra ROS params file for the started node (applied after ours)")
@@ -92,8 +94,8 @@ class Playback:
     """Publishes the planned frames' input messages in bag order and keeps when each pair went out."""
 
     def __init__(self, replay: ReplayNode, bag: BagSource, plan: FramePlan, rate_scale: float, lockstep: bool,
-                 output_timeout: float) -> None:
-        self.replay, self.bag, self.plan = replay, bag, plan
+                 output_timeout: float, alive: Callable[[], bool] = lambda: True) -> None:
+        self.replay, self.bag, self.plan, self.alive = replay, bag, plan, alive
         self.rate_scale, self.lockstep, self.output_timeout = rate_scale, lockstep, output_timeout
         t = plan.topics
         self.roles = {t.left: "left", t.right: "right"}
@@ -115,6 +117,8 @@ class Playback:
         start = first_log = None
         primed = False
         for topic, log_time, raw in self.bag.messages(set(self.roles)):
+            if not self.alive():
+                return
             role = self.roles[topic]
             msgtype = M.CAMERA_INFO if role.endswith("info") else M.IMAGE
             stamp = M.stamp_ns(M.deserialize(raw, msgtype).header)
@@ -139,7 +143,8 @@ class Playback:
                 self.pair_time[stamp] = now
                 bar.update(1)
                 if self.lockstep and stamp not in self.skipped_waits:
-                    self.replay.wait(lambda s=stamp: self.replay.answered(s), self.output_timeout)
+                    self.replay.wait(lambda s=stamp: self.replay.answered(s) or not self.alive(),
+                                     self.output_timeout)
 
     def drain(self) -> None:
         """Wait for the answers still coming: until every pair is answered or the node stays quiet."""
@@ -149,7 +154,7 @@ class Playback:
         quiet = min(self.output_timeout, max(10.0, 3.0 * max(latencies, default=0.0)))
 
         def done() -> bool:
-            if all(self.replay.answered(s) for s in self.pair_time):
+            if not self.alive() or all(self.replay.answered(s) for s in self.pair_time):
                 return True
             return time.monotonic() - max(last_publish, rec.last) > quiet
 
@@ -227,7 +232,8 @@ def score_replay(bag: BagSource, plan: FramePlan, recorded: Path, namespace: str
 
 def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 1.0, lockstep: bool = False,
                node_namespace: str | None = None, use_running_node: bool = False, model: str = "default",
-               steps: int | None = None, threads: int | None = None, device: str = "cpu",
+               steps: int | None = None, max_disparity: int | None = None, threads: int | None = None,
+               device: str = "cpu",
                params_file: str | None = None, frames: int | None = None, figure_frames: str | None = None,
                sgbm: bool = True, startup_timeout: float = 180.0, output_timeout: float = 120.0,
                storage: str = "mcap", overwrite: bool = False, progress: bool = True,
@@ -249,12 +255,14 @@ def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 
             node = None
             writer = BagWriter(recorded, storage)
             replay = ReplayNode(namespace, writer)
-            playback = Playback(replay, bag, plan, rate_scale, lockstep, output_timeout)
+            playback = Playback(replay, bag, plan, rate_scale, lockstep, output_timeout,
+                                alive=lambda: node is None or node.alive())
             try:
                 if not use_running_node:
                     params = write_params_file(staged.work / "stereo_node_params.yaml",
                                                replay_params(str(Path(model).absolute()) if os.path.isfile(model)
-                                                             else model, steps, threads, device))
+                                                             else model, steps, threads, device,
+                                                             max_disparity=max_disparity))
                     node = StereoNodeProcess(params, namespace, staged.work / "stereo_node.log", params_file)
                 ready_s = wait_for_node(replay, playback.input_roles, node, startup_timeout)
                 start = time.perf_counter()
@@ -262,6 +270,9 @@ def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 
                     playback.run(bar)
                     playback.drain()
                 wall = time.perf_counter() - start
+                if node is not None and not node.alive():
+                    raise InputError(f"stereo_node exited during the replay (code {node.proc.returncode}); its "
+                                     f"log:\n{node.log_tail()}")
             finally:
                 replay.close()
                 writer.close()
@@ -297,7 +308,8 @@ def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 
 def run(args: argparse.Namespace) -> int:
     report = replay_bag(args.bag, args.output, rate_scale=args.rate_scale, lockstep=args.lockstep,
                         node_namespace=args.node_namespace, use_running_node=args.use_running_node,
-                        model=args.model, steps=args.steps, threads=args.threads, device=args.device,
+                        model=args.model, steps=args.steps, max_disparity=args.max_disparity,
+                        threads=args.threads, device=args.device,
                         params_file=args.params_file, frames=args.frames, figure_frames=args.figure_frames,
                         sgbm=not args.no_sgbm, startup_timeout=args.startup_timeout,
                         output_timeout=args.output_timeout, storage=args.storage, overwrite=args.overwrite,

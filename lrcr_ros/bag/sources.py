@@ -60,6 +60,31 @@ def frame_from_sample(sample, override: CameraModel | None = None) -> SourceFram
                        gt, sample.valid if gt is not None else None, sample.name, sample.max_disparity)
 
 
+def scale_frame(frame: SourceFrame, factor: float) -> SourceFrame:
+    """The frame resized by ``factor`` (images by area averaging, ground truth by nearest neighbour with its
+    values times ``factor``), its calibration scaled to match (fx, doffs times ``factor``; principal point
+    ``(c + 0.5) * factor - 0.5``, pixel centres kept)."""
+    import cv2
+
+    if factor == 1.0:
+        return frame
+    h, w = frame.left.shape[:2]
+    size = (max(12, round(w * factor)), max(12, round(h * factor)))
+    left = cv2.resize(frame.left, size, interpolation=cv2.INTER_AREA)
+    right = cv2.resize(frame.right, size, interpolation=cv2.INTER_AREA)
+    disp = valid = None
+    if frame.disparity is not None and frame.valid is not None:
+        disp = cv2.resize(np.asarray(frame.disparity, np.float32), size, interpolation=cv2.INTER_NEAREST) * factor
+        valid = cv2.resize(frame.valid.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+        disp = np.where(valid, disp, 0).astype(np.float32)
+    cam = frame.camera
+    if cam.calibrated:
+        cam = CameraModel(cam.fx * factor, (cam.cx + 0.5) * factor - 0.5, (cam.cy + 0.5) * factor - 0.5,
+                          cam.baseline, cam.doffs * factor)
+    top = None if frame.max_disparity is None else frame.max_disparity * factor
+    return SourceFrame(left, right, cam, disp, valid, frame.name, top)
+
+
 # -- image pairs --------------------------------------------------------------------------------------------
 def match_pairs(left_glob: str, right_glob: str) -> list[tuple[Path, Path]]:
     """Files of the two globs, each sorted, matched one to one; :class:`InputError` when the counts differ."""
