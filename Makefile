@@ -33,9 +33,8 @@ benchmark: $(STAMP)
 evaluate: $(STAMP)
 	$(PY) -m lrcr_ros evaluate --output $(OUT)/evaluate
 
-# build the package with colcon the way a Jazzy workspace does (colcon comes from PyPI into .venv)
+# build the package with colcon the way a Jazzy workspace does (colcon is in requirements.txt)
 colcon: $(STAMP)
-	$(PY) -m pip install -q colcon-common-extensions==0.3.0
 	$(VENV)/bin/colcon build --base-paths . --build-base build --install-base install
 
 clean:
