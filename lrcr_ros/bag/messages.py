@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..ros.disparity_fields import StereoCalibration, ValidWindow, invalid_value, valid_window
-from ..ros.image_codec import ENCODINGS, DecodedImage, decode_image, encode_image
+from ..ros.image_codec import DecodedImage, decode_image, encode_image
 
 IMAGE = "sensor_msgs/msg/Image"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
@@ -236,5 +236,3 @@ def calibration_from_infos(left_info: Any | None, right_info: Any | None) -> Ste
     p_right = list(right_info.p) if right_info is not None else None
     return StereoCalibration.from_projections(p_left, p_right)
 
-
-SUPPORTED_ENCODINGS = tuple(ENCODINGS)

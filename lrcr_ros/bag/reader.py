@@ -215,14 +215,13 @@ class Frame:
     gt: np.ndarray | None = None
     gt_valid: np.ndarray | None = None
     error: str | None = None
-    raw: dict[str, tuple[str, bytes]] = field(default_factory=dict)
 
     @property
     def has_gt(self) -> bool:
         return self.gt is not None
 
 
-def iter_frames(bag: BagSource, plan: FramePlan, keep_raw: bool = False) -> Iterator[Frame]:
+def iter_frames(bag: BagSource, plan: FramePlan) -> Iterator[Frame]:
     """Pass 2: each planned frame once, in bag order. A frame whose images cannot be decoded (unsupported
     encoding, truncated data, left/right size mismatch) comes with ``error`` set and no pixels."""
     t = plan.topics
@@ -247,10 +246,7 @@ def iter_frames(bag: BagSource, plan: FramePlan, keep_raw: bool = False) -> Iter
                 infos[role][stamp] = msg
         elif stamp in index_of and stamp not in done and (role != "gt" or stamp in wanted_gt):
             entry = pending.setdefault(stamp, {})
-            if role not in entry:
-                entry[role] = msg
-                if keep_raw:
-                    entry.setdefault("_raw", {})[role] = (msgtype, raw)
+            entry.setdefault(role, msg)
         for ready in [s for s, e in pending.items() if _complete(s, e, plan, infos)]:
             entry = pending.pop(ready)
             done.add(ready)
@@ -275,7 +271,7 @@ def _make_frame(index: int, stamp: int, entry: dict[str, Any], plan: FramePlan, 
     ri = infos["right_info"].get(plan.right_info_stamp.get(stamp, -1))
     calib = M.calibration_from_infos(li, ri)
     frame = Frame(index, stamp, np.zeros((0, 0), np.uint8), np.zeros((0, 0), np.uint8), "gray",
-                  left_msg.header.frame_id, right_msg.header.frame_id, calib, raw=entry.get("_raw", {}))
+                  left_msg.header.frame_id, right_msg.header.frame_id, calib)
     try:
         left = M.decode_image_message(left_msg)
         right = M.decode_image_message(right_msg)
