@@ -35,7 +35,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=1.0, help="frames per second of the stamps (default 1)")
     p.add_argument("--start-time", type=float, default=DEFAULT_START_TIME,
                    help=f"stamp of the first frame, seconds since the epoch (default {DEFAULT_START_TIME:.0f})")
-    p.add_argument("--frames", type=int, help="at most this many frames")
+    p.add_argument("--frames", type=int, help="at most this many frames (synthetic: this many, default 10)")
     p.add_argument("--resize", type=float, default=1.0,
                    help="scale images, ground truth and calibration by this factor (e.g. 0.25 for full-size "
                    "Middlebury, as scikit-image's Motorcycle); default 1")
