@@ -31,7 +31,7 @@ TINY_PRESET = {
 def write_config(path: Path, **kw) -> Path:
     cfg = {"stage": "lrcr_stage1", "preset": TINY_PRESET, "name": "t1", "output": str(path.parent / "run1"),
            "steps": 1, "epochs": 1, "batch_size": 2, "lr": 0.003, "seed": 0, "threads": 1,
-           "real_validation": False,
+           "real_validation": False, "cache_dir": str(path.parent / "cache"),
            "data": {"train_samples": 4, "val_samples": 2, "height": 48, "width": 96, "seed": 5,
                     "synthetic": {"max_disparity": 16}}}
     cfg.update(kw)
@@ -127,3 +127,22 @@ def test_ddp_two_cpu_ranks_keep_identical_weights(tmp_path: Path):
     seed_everything(train_cfg.seed)
     start = StereoModel(training_preset(train_cfg)).lrcr.state_dict()
     assert any(not torch.equal(start[k], w0[k]) for k in w0)
+
+
+def test_volume_cache_returns_the_same_volumes(tmp_path: Path):
+    from lrcr_ros.model.stereo_model import StereoModel
+    from lrcr_ros.train.lrcr_trainer import training_preset, volume_set
+
+    cfg = load_train_config(write_config(tmp_path / "v.yaml"))
+    preset = training_preset(cfg)
+    model = StereoModel(preset)
+    first = volume_set(model, cfg, preset, 3, 9, 0, 0.5, 1, False)
+    assert len(list((tmp_path / "cache").glob("volumes_*.pt"))) == 1
+    second = volume_set(model, cfg, preset, 3, 9, 0, 0.5, 1, False)
+    for a, b in zip(first.items, second.items):
+        assert all(torch.equal(x, y) for x, y in zip(a, b))
+    # the same pairs built without the cache (batched differently) give the same volumes
+    rebuilt = volume_set(model, load_train_config(tmp_path / "v.yaml", {"cache_dir": None}), preset, 3, 9, 0, 0.5,
+                         1, False)
+    for a, b in zip(first.items, rebuilt.items):
+        assert torch.allclose(a[0].float(), b[0].float(), atol=1e-2) and torch.equal(a[2], b[2])

@@ -60,6 +60,7 @@ class TrainConfig:
     bce_weight: float = 0.8
     hinge_weight: float = 0.2
     debug_dump_rank_weights: bool = False  # distributed test: every rank saves its final weights
+    cache_dir: str | None = "runs/cache"  # training volumes shared by runs with the same inputs (None: off)
 
     def __post_init__(self) -> None:
         if self.stage not in STAGES:

@@ -7,6 +7,7 @@ DistributedDataParallel under torchrun.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import random
 import time
@@ -85,6 +86,23 @@ def make_samples(cfg: TrainConfig, preset: Preset, n: int, seed: int, rank: int 
     syn = synthetic_config(cfg, preset.max_disparity)
     base = seed * 7919 + rank * 1_000_000
     return (generate_pair(base + i, syn) for i in range(n))
+
+
+def volume_set(model: StereoModel, cfg: TrainConfig, preset: Preset, n: int, data_seed: int, rank: int,
+               jitter: float, rng_seed: int, progress: bool) -> VolumeSet:
+    """The volumes of ``n`` synthetic pairs, from ``cfg.cache_dir`` when a run with the same inputs made them."""
+    key_fields = {"format": 1, "n": n, "data_seed": data_seed, "rank": rank, "jitter": jitter, "rng": rng_seed,
+                  "height": cfg.data.height, "width": cfg.data.width, "synthetic": cfg.data.synthetic,
+                  **{k: getattr(preset, k) for k in ("cost_network", "cost_head", "max_disparity", "scale",
+                                                      "aggregation", "pad_borders")}}
+    key = hashlib.sha1(json.dumps(key_fields, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    path = Path(cfg.cache_dir) / f"volumes_{key}.pt" if cfg.cache_dir else None
+    if path is not None and path.is_file():
+        return VolumeSet.load(path)
+    data = VolumeSet.build(model, make_samples(cfg, preset, n, data_seed, rank), jitter, rng_seed, progress)
+    if path is not None:
+        data.save(path)
+    return data
 
 
 def evaluate_volumes(lrcr: LRCR, data: VolumeSet, steps: int, batch_size: int = 4) -> dict[str, list[float]]:
@@ -172,10 +190,10 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
     per_rank = max(cfg.batch_size, cfg.data.train_samples // info.world_size)
     t_build = time.perf_counter()
     generation = start_epoch // cfg.data.refresh_every if cfg.data.refresh_every else 0
-    train_set = VolumeSet.build(model, make_samples(cfg, preset, per_rank, cfg.data.seed + generation, info.rank),
-                                cfg.data.vertical_jitter, cfg.seed + info.rank, progress and info.is_main)
-    val_set = VolumeSet.build(model, make_samples(cfg, preset, cfg.data.val_samples, cfg.data.val_seed),
-                              0.0, cfg.seed) if info.is_main and cfg.data.val_samples else None
+    train_set = volume_set(model, cfg, preset, per_rank, cfg.data.seed + generation, info.rank,
+                           cfg.data.vertical_jitter, cfg.seed + info.rank, progress and info.is_main)
+    val_set = volume_set(model, cfg, preset, cfg.data.val_samples, cfg.data.val_seed, 0, 0.0, cfg.seed,
+                         False) if info.is_main and cfg.data.val_samples else None
     if info.is_main:
         print(f"{cfg.name}: {len(train_set)} training pairs per rank x {info.world_size} rank(s), "
               f"volumes built in {time.perf_counter() - t_build:.0f} s", flush=True)
@@ -186,9 +204,8 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
     for epoch in range(start_epoch, cfg.epochs):
         if cfg.data.refresh_every and epoch > start_epoch and epoch % cfg.data.refresh_every == 0:
             generation = epoch // cfg.data.refresh_every
-            train_set = VolumeSet.build(
-                model, make_samples(cfg, preset, per_rank, cfg.data.seed + generation, info.rank),
-                cfg.data.vertical_jitter, cfg.seed + info.rank + generation)
+            train_set = volume_set(model, cfg, preset, per_rank, cfg.data.seed + generation, info.rank,
+                                   cfg.data.vertical_jitter, cfg.seed + info.rank + generation, False)
         lrcr.train()
         batches = list(train_set.batches(cfg.batch_size, rng))
         bar = batches

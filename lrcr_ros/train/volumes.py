@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -54,10 +55,9 @@ def ground_truth_at(disp: np.ndarray, valid: np.ndarray, size: tuple[int, int], 
     return d, v
 
 
-@torch.no_grad()
-def sample_volumes(model: StereoModel, sample: StereoSample, jitter: float, rng: np.random.Generator
-                   ) -> tuple[Tensor, ...]:
-    """One sample -> (vol_l, vol_r, gt_l, gt_r, valid_l, valid_r) at the working resolution."""
+def sample_images(model: StereoModel, sample: StereoSample, jitter: float, rng: np.random.Generator
+                  ) -> tuple[np.ndarray, np.ndarray, tuple[Tensor, ...]]:
+    """One sample -> standardised working-resolution images and (gt_l, gt_r, valid_l, valid_r) tensors."""
     if sample.disparity is None or sample.disparity_right is None:
         raise ValueError(f"sample {sample.name!r} lacks left or right ground truth; LRCR training needs both")
     right = sample.right
@@ -65,10 +65,6 @@ def sample_volumes(model: StereoModel, sample: StereoSample, jitter: float, rng:
         right = jitter_vertically(right, float(rng.uniform(-jitter, jitter)))
     scale = float(model.preset.scale)
     gl, gr, _ = working_images(sample.left, right, scale)
-    device = next(model.cost_net.parameters()).device
-    tl = torch.from_numpy(gl)[None, None].to(device)
-    tr = torch.from_numpy(gr)[None, None].to(device)
-    vol_l, vol_r = model.volumes(tl, tr)
     size = gl.shape
     valid_l = sample.valid if sample.valid is not None else np.ones(sample.shape, bool)
     valid_r = sample.valid_right if sample.valid_right is not None else np.ones(sample.shape, bool)
@@ -78,7 +74,23 @@ def sample_volumes(model: StereoModel, sample: StereoSample, jitter: float, rng:
     v_l &= d_l <= dmax
     v_r &= d_r <= dmax
     as_t = lambda a: torch.from_numpy(np.ascontiguousarray(a))[None]  # noqa: E731
-    return (vol_l[0].half().cpu(), vol_r[0].half().cpu(), as_t(d_l), as_t(d_r), as_t(v_l), as_t(v_r))
+    return gl, gr, (as_t(d_l), as_t(d_r), as_t(v_l), as_t(v_r))
+
+
+@torch.no_grad()
+def volumes_of(model: StereoModel, samples: list[StereoSample], jitter: float, rng: np.random.Generator
+               ) -> list[tuple[Tensor, ...]]:
+    """Samples of one size -> [(vol_l, vol_r, gt_l, gt_r, valid_l, valid_r)], the volumes as float16.
+
+    The pairs go through the cost network and the aggregation as one batch (the aggregation's scanline loop
+    then runs once for all of them).
+    """
+    prepared = [sample_images(model, s, jitter, rng) for s in samples]
+    device = next(model.cost_net.parameters()).device
+    tl = torch.from_numpy(np.stack([p[0] for p in prepared]))[:, None].to(device)
+    tr = torch.from_numpy(np.stack([p[1] for p in prepared]))[:, None].to(device)
+    vol_l, vol_r = model.volumes(tl, tr)
+    return [(vol_l[i].half().cpu(), vol_r[i].half().cpu(), *prepared[i][2]) for i in range(len(samples))]
 
 
 class VolumeSet:
@@ -94,13 +106,40 @@ class VolumeSet:
 
     @staticmethod
     def build(model: StereoModel, samples: Iterable[StereoSample], jitter: float, seed: int,
-              progress: bool = False) -> "VolumeSet":
+              progress: bool = False, chunk: int = 8) -> "VolumeSet":
+        """Volumes of all samples, ``chunk`` pairs at a time (pairs of one chunk must share their size)."""
         rng = np.random.default_rng(seed)
+        items: list[tuple[Tensor, ...]] = []
+        pending: list[StereoSample] = []
+        bar = None
         if progress:
             from tqdm import tqdm
 
-            samples = tqdm(samples, desc="cost volumes", unit="pair", leave=False)
-        return VolumeSet([sample_volumes(model, s, jitter, rng) for s in samples])
+            bar = tqdm(desc="cost volumes", unit="pair", leave=False)
+        for sample in samples:
+            pending.append(sample)
+            if len(pending) == chunk:
+                items += volumes_of(model, pending, jitter, rng)
+                pending = []
+                if bar is not None:
+                    bar.update(chunk)
+        if pending:
+            items += volumes_of(model, pending, jitter, rng)
+        if bar is not None:
+            bar.close()
+        return VolumeSet(items)
+
+    def save(self, path: str | Path) -> None:
+        """Write the set atomically (a cache shared by runs with the same cost volumes and data)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        torch.save(self.items, tmp)
+        tmp.replace(path)
+
+    @staticmethod
+    def load(path: str | Path) -> "VolumeSet":
+        return VolumeSet(torch.load(path, weights_only=False))
 
     def batch(self, indices: list[int], flip: list[bool] | None = None) -> VolumeBatch:
         cols: list[list[Tensor]] = [[] for _ in range(6)]
