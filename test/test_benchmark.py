@@ -72,15 +72,15 @@ def test_smoke_run_writes_json_and_markdown(presets, tmp_path: Path, capsys) -> 
     assert sc["max_disparity"]["points"][1]["sgbm_ms"] == sgbm[("64x48", 32)]["median_ms"]
     steps = sc["steps"]
     assert [p["steps"] for p in steps["points"]] == [1, 2] and [p["steps_run"] for p in steps["points"]] == [1, 2]
-    assert steps["lrcr_ms_per_step"] == pytest.approx(steps["points"][1]["lrcr_ms"] - steps["points"][0]["lrcr_ms"],
-                                                      abs=0.02)
+    pts = steps["points"]
+    assert steps["lrcr_ms_per_step"] == pytest.approx(pts[1]["lrcr_min_ms"] - pts[0]["lrcr_min_ms"], abs=0.02)
     # Markdown: one table row per result with its measured median and ratio, and the scaling tables
     assert "| preset | size | max disp. |" in md and "## How the cost grows" in md
     for r in rows:
         name = r["preset"] + ("" if r["trained"] else " (untrained)")
         assert f"| {name} | {r['size']} | {r['max_disparity']} | 2 |" in md
         assert f"{r['ratio_vs_sgbm']:.1f}x" in md
-    assert "| steps | median ms | LRCR ms |" in md and m["cpu"] in md
+    assert "| steps | median ms | min ms |" in md and m["cpu"] in md
 
 
 def test_worker_processes_measure_memory(presets, tmp_path: Path) -> None:
@@ -172,6 +172,17 @@ def test_sizes_whose_extrapolated_run_is_too_long_are_skipped() -> None:
     assert "skipped" in later[0]
     unlimited = bench.measure_presets(_StubRunner(0.0), _StubSGBM(), [("a", (320, 240)), ("a", (640, 480))])
     assert all("median_ms" in r for r in unlimited)
+
+
+def test_resolution_sweep_fills_in_sizes_the_table_skipped() -> None:
+    rows = [{"model": "a", "preset": "a", "size": "640x480", "width": 640, "height": 480, "skipped": "too slow"}]
+    runner = _StubRunner(max_run_s=2.0)
+    res = bench.resolution_scaling(runner, _StubSGBM(), rows, "a", [(320, 240), (640, 480)])
+    assert [j["width"] for j in runner.jobs] == [320, 640]
+    assert rows[0]["median_ms"] == 3072.0 and rows[0]["ratio_vs_sgbm"] == pytest.approx(1536.0)
+    assert len(rows) == 1  # 320x240 was not in the table: only in the sweep
+    assert res["exponent"] == pytest.approx(1.0)  # the stub's latency is linear in pixels
+    assert [p["ms_per_megapixel"] for p in res["points"]] == [10000.0, 10000.0]
 
 
 def test_time_limit_skips_the_remaining_measurements() -> None:

@@ -249,22 +249,32 @@ def linear_slope(xs: list[float], ys: list[float]) -> float | None:
     return round(sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sxx, 2) if sxx > 0 else None
 
 
-def resolution_scaling(runner: Runner, rows: list[dict[str, Any]], preset: str,
+def resolution_scaling(runner: Runner, sgbm: SGBMCache, rows: list[dict[str, Any]], preset: str,
                        sizes: list[tuple[int, int]]) -> dict[str, Any]:
-    """The preset at every size (reusing the main table's measurements where there are some)."""
+    """The preset at every size, reusing the main table's measurements; a size the table skipped (too slow by
+    ``--max-run-s``) is measured here and its table row filled in. Fits use the fastest run (the least disturbed
+    by other load on the machine)."""
     points = []
     for size in sizes:
-        found = next((r for r in rows if r["model"] == preset and r["size"] == size_label(size)
-                      and "median_ms" in r), None)
-        if found is None:
-            found = runner.run({"kind": "pipeline", "model": preset, "width": size[0], "height": size[1]},
-                               f"scaling: {preset} {size_label(size)}")
+        label = size_label(size)
+        index = next((k for k, r in enumerate(rows) if r["model"] == preset and r["size"] == label), None)
+        found = rows[index] if index is not None else {}
+        if "median_ms" not in found and "error" not in found:
+            res = runner.run({"kind": "pipeline", "model": preset, "width": size[0], "height": size[1]},
+                             f"scaling: {preset} {label}")
+            found = {"model": preset, "preset": Path(preset).stem, "size": label, "width": size[0],
+                     "height": size[1], **res}
+            if "median_ms" in found:
+                with_reference(found, sgbm.get(size, found["max_disparity"]))
+                if index is not None:
+                    rows[index] = found
         if "median_ms" in found:
-            points.append({"size": size_label(size), "megapixels": round(size[0] * size[1] / 1e6, 4),
-                           "median_ms": found["median_ms"], "peak_mb": found.get("peak_mb"),
-                           "ms_per_megapixel": round(found["median_ms"] / (size[0] * size[1] / 1e6), 1)})
+            mpx = size[0] * size[1] / 1e6
+            points.append({"size": label, "megapixels": round(mpx, 4), "median_ms": found["median_ms"],
+                           "min_ms": found["min_ms"], "peak_mb": found.get("peak_mb"),
+                           "ms_per_megapixel": round(found["min_ms"] / mpx, 1)})
     return {"preset": preset, "points": points,
-            "exponent": power_law_exponent([p["megapixels"] for p in points], [p["median_ms"] for p in points])}
+            "exponent": power_law_exponent([p["megapixels"] for p in points], [p["min_ms"] for p in points])}
 
 
 def disparity_scaling(runner: Runner, sgbm: SGBMCache, preset: str, size: tuple[int, int],
@@ -278,13 +288,14 @@ def disparity_scaling(runner: Runner, sgbm: SGBMCache, preset: str, size: tuple[
             points.append({"max_disparity": d, "error": _failure(res)})
             continue
         stages = res.get("stage_ms", {})
-        point = {"max_disparity": d, "median_ms": res["median_ms"], "peak_mb": res.get("peak_mb"),
+        point = {"max_disparity": d, "median_ms": res["median_ms"], "min_ms": res["min_ms"],
+                 "peak_mb": res.get("peak_mb"),
                  "volume_ms": round(sum(v for k, v in stages.items() if k in ("cost_volume", "aggregation", "wta",
                                                                                "lrcr")), 2)}
         points.append(with_reference(point, sgbm.get(size, d)))
     ok = [p for p in points if "median_ms" in p]
     return {"preset": preset, "size": size_label(size), "points": points,
-            "exponent": power_law_exponent([p["max_disparity"] for p in ok], [p["median_ms"] for p in ok])}
+            "exponent": power_law_exponent([p["max_disparity"] for p in ok], [p["min_ms"] for p in ok])}
 
 
 def _failure(result: dict[str, Any]) -> str:
@@ -323,8 +334,8 @@ def steps_scaling(runner: Runner, preset: str | None, why: str, size: tuple[int,
     points = res.get("points", [])
     return {"preset": preset, "size": size_label(size), "note": why, "trained": res.get("trained"),
             "points": points, "error": _failure(res) if "points" not in res else None,
-            "lrcr_ms_per_step": linear_slope([p["steps"] for p in points], [p["lrcr_ms"] for p in points]),
-            "total_ms_per_step": linear_slope([p["steps"] for p in points], [p["median_ms"] for p in points])}
+            "lrcr_ms_per_step": linear_slope([p["steps"] for p in points], [p["lrcr_min_ms"] for p in points]),
+            "total_ms_per_step": linear_slope([p["steps"] for p in points], [p["min_ms"] for p in points])}
 
 
 # -- machine and output ----------------------------------------------------------------------------------------
@@ -377,9 +388,53 @@ def apply_quick(args: argparse.Namespace) -> None:
     args.max_minutes = min(args.max_minutes, 5.0) if args.max_minutes > 0 else 5.0
 
 
-def run(args: argparse.Namespace) -> int:
-    from .worker import INPUT_SOURCE, MemoryProbe
+LATENCY_METHOD = ("wall time of StereoPipeline(left, right, right_view=False) per call (preprocessing to the "
+                  "post-processed left disparity; model loading excluded); median of the timed runs after the "
+                  "warm-up")
+MEMORY_METHOD = ("each measurement in a fresh process; peak_mb = VmHWM at the end minus VmRSS after the imports and "
+                 "input images (model + inference), with the high-water mark reset after the model is loaded "
+                 "(/proc/self/clear_refs; where that is refused, hwm_reset is false and the peak includes loading); "
+                 "model_mb = RSS growth from loading the model")
+SGBM_METHOD = ("lrcr_ros.eval.sgbm.sgbm_disparity: StereoSGBM 3-way, block 5, numDisparities = max_disparity "
+               "rounded up to 16, left border padded, holes filled; same threads")
 
+
+def settings_record(args: argparse.Namespace, sizes: list[tuple[int, int]],
+                    paper_sizes: list[tuple[int, int]]) -> dict[str, Any]:
+    from .worker import INPUT_SOURCE
+
+    return {"sizes": [size_label(s) for s in sizes], "paper_sizes": [size_label(s) for s in paper_sizes],
+            "runs": args.runs, "warmup": args.warmup, "budget_s": args.budget_s, "max_run_s": args.max_run_s,
+            "max_minutes": args.max_minutes, "threads": args.threads, "device": args.device,
+            "quick": bool(args.quick), "in_process": bool(args.in_process), "input": INPUT_SOURCE,
+            "latency": LATENCY_METHOD, "memory": MEMORY_METHOD, "sgbm": SGBM_METHOD}
+
+
+def measure_everything(args: argparse.Namespace, presets: list[str], sizes: list[tuple[int, int]],
+                       paper_sizes: list[tuple[int, int]], disparities: list[int]) -> dict[str, Any]:
+    """Each preset at its smallest size, then the small-size scaling sweeps, then the larger sizes (so a run
+    cut short by the time limit still has every preset and the sweeps)."""
+    runner = Runner(args)
+    sgbm = SGBMCache(runner)
+    plan = preset_plan(presets, sizes, paper_sizes)
+    first = [(n, s) for k, (n, s) in enumerate(plan) if n not in {m for m, _ in plan[:k]}]
+    rows = measure_presets(runner, sgbm, first)
+    scaling: dict[str, Any] = {}
+    if not args.no_scaling:
+        steps_preset, why = pick_steps_preset(args.steps_preset)
+        scaling["max_disparity"] = disparity_scaling(runner, sgbm, args.disparity_preset, sizes[0], disparities)
+        scaling["steps"] = steps_scaling(runner, steps_preset, why, sizes[0], args.max_steps)
+    rows += measure_presets(runner, sgbm, [p for p in plan if p not in first], rows)
+    out: dict[str, Any] = {
+        "results": sorted(rows, key=lambda r: (presets.index(r["model"]), r["width"] * r["height"]))}
+    if not args.no_scaling:
+        out["scaling"] = {"resolution": resolution_scaling(runner, sgbm, out["results"], args.scaling_preset,
+                                                           sizes), **scaling}
+    out["sgbm"] = sgbm.rows()
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
     if args.runs < 1 or args.warmup < 0 or args.threads < 1 or args.max_steps < 1:
         raise InputError("--runs and --threads must be >= 1, --warmup >= 0, --max-steps >= 1")
     if args.quick:
@@ -390,42 +445,10 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.output)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    report: dict[str, Any] = {
-        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "command": command_line(),
-        "machine": machine_info(args.threads),
-        "settings": {"sizes": [size_label(s) for s in sizes], "paper_sizes": [size_label(s) for s in paper_sizes],
-                     "runs": args.runs, "warmup": args.warmup, "budget_s": args.budget_s,
-                     "max_run_s": args.max_run_s, "max_minutes": args.max_minutes, "threads": args.threads, "device": args.device,
-                     "quick": bool(args.quick), "in_process": bool(args.in_process), "input": INPUT_SOURCE,
-                     "latency": "wall time of StereoPipeline(left, right, right_view=False) per call (preprocessing "
-                                "to the post-processed left disparity; model loading excluded); median of the "
-                                "timed runs after the warm-up",
-                     "memory": "each measurement in a fresh process; peak_mb = VmHWM at the end minus VmRSS "
-                               "after imports and input images (so model + inference), the high-water mark reset "
-                               "after the model is loaded (/proc/self/clear_refs); model_mb = RSS growth from "
-                               "loading the model",
-                     "sgbm": "lrcr_ros.eval.sgbm.sgbm_disparity: StereoSGBM 3-way, block 5, numDisparities = "
-                             "max_disparity rounded up to 16, left border padded, holes filled; same threads"},
-        "probe_check": {"hwm_reset_supported": _hwm_reset_supported(MemoryProbe)},
-    }
-    runner = Runner(args)
-    sgbm = SGBMCache(runner)
-    plan = preset_plan(presets, sizes, paper_sizes)
-    first = [(n, s) for k, (n, s) in enumerate(plan) if n not in {m for m, _ in plan[:k]}]
-    # each preset at its smallest size, then the (small-size) scaling sweeps, then the larger sizes
-    rows = measure_presets(runner, sgbm, first)
-    scaling: dict[str, Any] = {}
-    if not args.no_scaling:
-        steps_preset, why = pick_steps_preset(args.steps_preset)
-        scaling["max_disparity"] = disparity_scaling(runner, sgbm, args.disparity_preset, sizes[0], disparities)
-        scaling["steps"] = steps_scaling(runner, steps_preset, why, sizes[0], args.max_steps)
-    rows += measure_presets(runner, sgbm, [p for p in plan if p not in first], rows)
-    report["results"] = sorted(rows, key=lambda r: (presets.index(r["model"]), r["width"] * r["height"]))
-    if not args.no_scaling:
-        scaling = {"resolution": resolution_scaling(runner, rows, args.scaling_preset, sizes), **scaling}
-        report["scaling"] = scaling
-    report["sgbm"] = sgbm.rows()
+    report: dict[str, Any] = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                              "command": command_line(), "machine": machine_info(args.threads),
+                              "settings": settings_record(args, sizes, paper_sizes)}
+    report.update(measure_everything(args, presets, sizes, paper_sizes, disparities))
     report["machine"]["load_average_end"] = [round(v, 2) for v in os.getloadavg()]
     report["elapsed_s"] = round(time.perf_counter() - t0, 1)
     markdown = render_markdown(report)
@@ -435,10 +458,3 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {out_dir / 'benchmark.json'} and {out_dir / 'benchmark.md'} in {report['elapsed_s']:.0f} s",
           file=sys.stderr)
     return 0
-
-
-def _hwm_reset_supported(probe_cls) -> bool:
-    probe = probe_cls()
-    probe.start()
-    probe.loaded()
-    return probe.hwm_reset

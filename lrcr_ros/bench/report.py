@@ -56,25 +56,28 @@ def scaling_section(s: dict[str, Any]) -> list[str]:
     lines: list[str] = ["## How the cost grows", ""]
     res = s.get("resolution")
     if res:
-        lines += [f"Resolution (`{res['preset']}`): latency ~ pixels^{res['exponent']}" if res.get("exponent")
-                  is not None else f"Resolution (`{res['preset']}`):", "",
-                  "| size | Mpx | median ms | ms per Mpx | peak MB |", "|---|---|---|---|---|"]
-        lines += [f"| {p['size']} | {p['megapixels']:.3f} | {_ms(p['median_ms'])} | {_ms(p['ms_per_megapixel'])} | "
-                  f"{_mb(p.get('peak_mb'))} |" for p in res["points"]]
+        head = f"Resolution (`{res['preset']}`)"
+        if res.get("exponent") is not None:
+            head += f": fastest run ~ pixels^{res['exponent']}"
+        lines += [head, "", "| size | Mpx | median ms | min ms | min ms per Mpx | peak MB |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {p['size']} | {p['megapixels']:.3f} | {_ms(p['median_ms'])} | {_ms(p['min_ms'])} | "
+                  f"{_ms(p['ms_per_megapixel'])} | {_mb(p.get('peak_mb'))} |" for p in res["points"]]
         lines.append("")
     disp = s.get("max_disparity")
     if disp:
         head = f"max_disparity (`{disp['preset']}` at {disp['size']})"
         if disp.get("exponent") is not None:
-            head += f": latency ~ max_disparity^{disp['exponent']}"
-        lines += [head, "", "| max disp. | median ms | volume + read-out ms | peak MB | SGBM ms | vs SGBM |",
-                  "|---|---|---|---|---|---|"]
+            head += f": fastest run ~ max_disparity^{disp['exponent']}"
+        lines += [head, "", "| max disp. | median ms | min ms | volume + read-out ms | peak MB | SGBM ms | vs SGBM |",
+                  "|---|---|---|---|---|---|---|"]
         for p in disp["points"]:
             if "error" in p:
-                lines.append(f"| {p['max_disparity']} | error: {p['error']} | | | | |")
+                lines.append(f"| {p['max_disparity']} | error: {p['error']} | | | | | |")
             else:
-                lines.append(f"| {p['max_disparity']} | {_ms(p['median_ms'])} | {_ms(p['volume_ms'])} | "
-                             f"{_mb(p.get('peak_mb'))} | {_ms(p.get('sgbm_ms'))} | {_ratio(p.get('ratio_vs_sgbm'))} |")
+                lines.append(f"| {p['max_disparity']} | {_ms(p['median_ms'])} | {_ms(p['min_ms'])} | "
+                             f"{_ms(p['volume_ms'])} | {_mb(p.get('peak_mb'))} | {_ms(p.get('sgbm_ms'))} | "
+                             f"{_ratio(p.get('ratio_vs_sgbm'))} |")
         lines.append("")
     steps = s.get("steps")
     if steps:
@@ -84,9 +87,10 @@ def scaling_section(s: dict[str, Any]) -> list[str]:
             lines += [f"Steps (`{steps['preset']}`): error: {steps['error']}", ""]
         else:
             lines += [f"Recurrent steps (`{steps['preset']}` at {steps['size']}, {steps['note']}, early exit off): "
-                      f"{_ms(steps.get('lrcr_ms_per_step'))} ms of LRCR per extra step", "",
-                      "| steps | median ms | LRCR ms |", "|---|---|---|"]
-            lines += [f"| {p['steps']} | {_ms(p['median_ms'])} | {_ms(p['lrcr_ms'])} |" for p in steps["points"]]
+                      f"{_ms(steps.get('lrcr_ms_per_step'))} ms of LRCR per extra step (slope of the fastest runs)",
+                      "", "| steps | median ms | min ms | LRCR ms (median) | LRCR ms (min) |", "|---|---|---|---|---|"]
+            lines += [f"| {p['steps']} | {_ms(p['median_ms'])} | {_ms(p['min_ms'])} | {_ms(p['lrcr_ms'])} | "
+                      f"{_ms(p['lrcr_min_ms'])} |" for p in steps["points"]]
             lines.append("")
     return lines
 

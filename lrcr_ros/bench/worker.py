@@ -147,7 +147,8 @@ def measure_steps(job: dict[str, Any]) -> dict[str, Any]:
         times, results = time_runs(lambda: pipe(left, right, right_view=False, steps=steps), job["runs"],
                                    job["warmup"] if k == 0 else 0, job["budget_s"])
         points.append({"steps": steps, **_summary(times), "steps_run": results[-1].steps_run,
-                       "lrcr_ms": round(statistics.median(r.timings.get("lrcr", 0.0) for r in results), 2)})
+                       "lrcr_ms": round(statistics.median(r.timings.get("lrcr", 0.0) for r in results), 2),
+                       "lrcr_min_ms": round(min(r.timings.get("lrcr", 0.0) for r in results), 2)})
     return {"preset": pipe.name, "description": pipe.describe(), "trained": is_trained(pipe.preset),
             "points": points}
 
