@@ -53,16 +53,7 @@ def hole_rate(pred: np.ndarray, valid: np.ndarray) -> float:
 
 def disparity_metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray, d1: bool = False) -> dict[str, float]:
     """``{"epe", "bad1", "bad2", "bad3", "bad5", "holes", "pixels"[, "d1"]}`` over the mask."""
-    err, g = _errors(pred, gt, valid)
-    finite = np.isfinite(err)
-    out = {"epe": float(err[finite].mean()) if finite.any() else float("nan")}
-    for t in THRESHOLDS:
-        out[f"bad{t}"] = float((err > t).mean() * 100.0) if err.size else float("nan")
-    out["holes"] = float((~finite).mean() * 100.0) if err.size else float("nan")
-    out["pixels"] = int(err.size)
-    if d1:
-        out["d1"] = float(((err > 3.0) & (err > 0.05 * np.abs(g))).mean() * 100.0) if err.size else float("nan")
-    return out
+    return pooled_metrics([(pred, gt, valid)], d1)
 
 
 def pooled_metrics(per_frame: list[tuple[np.ndarray, np.ndarray, np.ndarray]], d1: bool = False) -> dict[str, float]:
