@@ -7,7 +7,7 @@ output: runs/default/stage2_nonrecurrent
 init_from: runs/default/stage1/last.pt
 variant: nonrecurrent
 steps: 1
-epochs: 2
+epochs: 1
 batch_size: 2
 optimizer: adam
 lr: 0.0005

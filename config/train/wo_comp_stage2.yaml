@@ -6,7 +6,7 @@ output: runs/default/stage2_wo_comp
 init_from: runs/default/stage1/last.pt
 variant: wo_comp
 steps: 5
-epochs: 2
+epochs: 1
 batch_size: 2
 optimizer: adam
 lr: 0.0005
