@@ -190,6 +190,9 @@ def test_time_limit_skips_the_remaining_measurements() -> None:
                               device="cpu", job_timeout=10.0)
     runner = bench.Runner(args)
     assert "time limit" in runner.run({"kind": "sgbm"}, "x")["skipped"]
+    # the SGBM reference of a measurement already made is exempt
+    done = runner.run({"kind": "sgbm", "width": 64, "height": 48, "max_disparity": 16}, "x", exempt=True)
+    assert done["median_ms"] > 0
 
 
 def test_time_runs_counts_warmup_runs_and_budget() -> None:

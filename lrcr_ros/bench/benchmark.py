@@ -123,8 +123,10 @@ class Runner:
         return {"runs": a.runs, "warmup": a.warmup, "budget_s": a.budget_s, "threads": a.threads,
                 "device": a.device}
 
-    def run(self, job: dict[str, Any], label: str) -> dict[str, Any]:
-        if time.perf_counter() > self.deadline:
+    def run(self, job: dict[str, Any], label: str, exempt: bool = False) -> dict[str, Any]:
+        """Run one job; past the time limit a job is skipped unless ``exempt`` (the seconds-long SGBM reference
+        of a measurement that was already made)."""
+        if time.perf_counter() > self.deadline and not exempt:
             return {"skipped": f"time limit (--max-minutes {self.args.max_minutes:g}) reached"}
         self.count += 1
         job = {**self.common(), **job}
@@ -172,7 +174,8 @@ class SGBMCache:
         key = (size_label(size), int(max_disparity))
         if key not in self.results:
             res = self.runner.run({"kind": "sgbm", "width": size[0], "height": size[1],
-                                   "max_disparity": int(max_disparity)}, f"StereoSGBM {key[0]} D={key[1]}")
+                                   "max_disparity": int(max_disparity)}, f"StereoSGBM {key[0]} D={key[1]}",
+                                  exempt=True)
             self.results[key] = {"size": key[0], "width": size[0], "height": size[1], **res}
         return self.results[key]
 
