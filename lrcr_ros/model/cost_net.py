@@ -132,6 +132,7 @@ class CostNetSpec:
 
 
 KINDS = ("mccnn_fast", "mccnn_accurate", "highway_fast", "highway_hybrid")
+MCCNN_CHANNELS = {"mccnn_fast": 64, "mccnn_accurate": 112}  # feature channels of the pretrained layouts
 
 
 class MatchingCostNet(nn.Module):
@@ -209,8 +210,7 @@ def convert_mccnn_state_dict(state: dict[str, Tensor]) -> dict[str, Tensor]:
 
 def load_pretrained_mccnn(kind: str = "mccnn_fast", path: str | Path | None = None) -> MatchingCostNet:
     """Build an MC-CNN layout and load the wheel's (or a given file's) pretrained weights, strictly."""
-    channels = {"mccnn_fast": 64, "mccnn_accurate": 112}[kind]
-    net = MatchingCostNet(CostNetSpec(kind=kind, channels=channels))
+    net = MatchingCostNet(CostNetSpec(kind=kind, channels=MCCNN_CHANNELS[kind]))
     raw = torch.load(path or mccnn_weights_path(kind), map_location="cpu", weights_only=False)
     state = raw["model"] if isinstance(raw, dict) and "model" in raw else raw
     net.load_state_dict(convert_mccnn_state_dict(state), strict=True)

@@ -10,19 +10,22 @@ from torch import Tensor, nn
 from ..checkpoint import read_checkpoint
 from ..errors import InputError
 from ..presets import Preset, resolve_weights_path
-from .cost_net import CostNetSpec, MatchingCostNet, load_pretrained_mccnn
+from .cost_net import MCCNN_CHANNELS, CostNetSpec, MatchingCostNet, load_pretrained_mccnn
 from .cost_volume import cost_volumes
 from .lrcr import LRCR, LRCRConfig, LRCROutput
 from .sgm import SGMConfig, sgm_aggregate
 
 
-def build_cost_net(preset: Preset) -> MatchingCostNet:
-    """The preset's cost network, with pretrained MC-CNN weights when it asks for them."""
+def build_cost_net(preset: Preset, load_pretrained: bool = True) -> MatchingCostNet:
+    """The preset's cost network, with pretrained MC-CNN weights when it asks for them (and
+    ``load_pretrained``: a checkpoint that carries its own cost-network weights needs no mccnn wheel)."""
     spec_d = dict(preset.cost_network)
     weights = spec_d.pop("weights", None)
     spec = CostNetSpec.from_dict(spec_d)
-    if weights == "pretrained":
+    if weights == "pretrained" and load_pretrained:
         return load_pretrained_mccnn(spec.kind)
+    if weights == "pretrained":  # the layout of the pretrained weights, to be filled from a checkpoint
+        spec = CostNetSpec.from_dict({**spec_d, "channels": MCCNN_CHANNELS.get(spec.kind, spec.channels)})
     return MatchingCostNet(spec)
 
 
@@ -33,10 +36,10 @@ def lrcr_config(preset: Preset) -> LRCRConfig:
 class StereoModel(nn.Module):
     """Standardised gray images at working resolution -> cost volumes -> (SGM) -> LRCR (or none, for WTA)."""
 
-    def __init__(self, preset: Preset) -> None:
+    def __init__(self, preset: Preset, load_pretrained: bool = True) -> None:
         super().__init__()
         self.preset = preset
-        self.cost_net = build_cost_net(preset)
+        self.cost_net = build_cost_net(preset, load_pretrained)
         self.aggregation = SGMConfig.from_dict(preset.aggregation or {})
         self.lrcr: LRCR | None = LRCR(lrcr_config(preset)) if preset.method == "lrcr" else None
 
@@ -96,16 +99,22 @@ class StereoModel(nn.Module):
 
 def load_stereo_model(preset: Preset) -> StereoModel:
     """Build the model and load the preset's checkpoint, strictly (missing or unexpected keys are an error)."""
-    model = StereoModel(preset)
-    if preset.weights:
+    if not preset.weights:
+        model = StereoModel(preset)
+    else:
         path = resolve_weights_path(preset.weights, _preset_dir(preset))
         ckpt = read_checkpoint(path)
-        if ckpt.get("cost_net") is not None:
-            model.cost_net.load_state_dict(ckpt["cost_net"], strict=True)
-        if model.lrcr is not None:
-            if ckpt.get("lrcr") is None:
-                raise InputError(f"checkpoint {path} has no LRCR weights but preset {preset.name!r} needs them")
-            model.lrcr.load_state_dict(ckpt["lrcr"], strict=True)
+        model = StereoModel(preset, load_pretrained=ckpt.get("cost_net") is None)
+        if model.lrcr is not None and ckpt.get("lrcr") is None:
+            raise InputError(f"checkpoint {path} has no LRCR weights but preset {preset.name!r} needs them")
+        try:
+            if ckpt.get("cost_net") is not None:
+                model.cost_net.load_state_dict(ckpt["cost_net"], strict=True)
+            if model.lrcr is not None:
+                model.lrcr.load_state_dict(ckpt["lrcr"], strict=True)
+        except RuntimeError as exc:  # missing/unexpected keys or shapes: say which, in one line
+            detail = " ".join(str(exc).split())[:300]
+            raise InputError(f"checkpoint {path} does not fit preset {preset.name!r}: {detail}") from None
     model.eval()
     return model
 
