@@ -66,6 +66,21 @@ def test_constant_disparity_warps() -> None:
     np.testing.assert_allclose(out[:, : W - 3], 0.5 * field[:, 2: W - 1] + 0.5 * field[:, 3:], atol=1e-12)
 
 
+def test_linear_disparity_field_warps_match_numpy_interp() -> None:
+    """D_left(x) = 0.2 x + 1 (a slanted plane): D'_left(x) = D_right(0.8 x - 1), linear along the row with the
+    border value outside (what np.interp does); D'_right(x) = D_left(x + D_right(x)) likewise."""
+    rng = np.random.default_rng(6)
+    x = np.arange(W, dtype=float)
+    d_left = np.tile(0.2 * x + 1.0, (H, 1))
+    d_right = rng.uniform(0, 8, (H, W))
+    out = right_to_left(_map(d_left), _map(d_right))[0, 0].numpy()
+    ref = np.stack([np.interp(x - d_left[r], x, d_right[r]) for r in range(H)])
+    np.testing.assert_allclose(out, ref, atol=1e-12)
+    out_r = left_to_right(_map(d_right), _map(d_left))[0, 0].numpy()
+    ref_r = np.stack([np.interp(x + d_right[r], x, d_left[r]) for r in range(H)])
+    np.testing.assert_allclose(out_r, ref_r, atol=1e-12)
+
+
 def test_image_reconstruction_from_a_shifted_view() -> None:
     """R(x) = L(x + 5) (the scene shifted by disparity 5): warping R by D_left = 5 gives L where x >= 5."""
     rng = np.random.default_rng(3)
