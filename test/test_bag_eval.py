@@ -13,13 +13,13 @@ import yaml
 from lrcr_ros.bag import messages as M
 from lrcr_ros.bag.evaluate import evaluate_bag
 from lrcr_ros.bag.make import write_bag
-from lrcr_ros.bag.node_outputs import disparity_fields
 from lrcr_ros.bag.source import open_bag
 from lrcr_ros.bag.sources import synthetic_frames
 from lrcr_ros.eval.metrics import disparity_metrics, pooled_metrics
 from lrcr_ros.eval.sgbm import sgbm_disparity
 from lrcr_ros.pipeline import StereoPipeline
 from lrcr_ros.ros.disparity_fields import depth_from_disparity, valid_window
+from lrcr_ros.ros.outputs import PipelineFacts, disparity_fields
 
 TINY = {"name": "tiny", "description": "test preset", "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"},
         "cost_head": "fast", "max_disparity": 16, "scale": 0.5, "method": "wta",
@@ -44,6 +44,7 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
 def test_numbers_equal_direct_pipeline_and_metrics(setup: dict) -> None:
     pipe = StereoPipeline.from_model(str(setup["preset"]))
     report = setup["report"]
+    max_pixels = disparity_fields(PipelineFacts.of(pipe)).max_pixels
     direct, direct_sgbm = [], []
     for i, frame in enumerate(setup["frames"]):
         result = pipe(frame.left, frame.right, keep_steps=True)
@@ -51,7 +52,7 @@ def test_numbers_equal_direct_pipeline_and_metrics(setup: dict) -> None:
         got = report["per_frame"][i]["model"]
         for k in ("epe", "bad1", "bad2", "bad3", "bad5", "d1", "holes", "pixels"):
             assert got[k] == pytest.approx(m[k], abs=1e-9), (i, k)
-        sg = sgbm_disparity(frame.left, frame.right, int(np.ceil(disparity_fields(pipe).max_disparity)))
+        sg = sgbm_disparity(frame.left, frame.right, max_pixels)
         assert report["per_frame"][i]["sgbm"]["bad2"] == pytest.approx(
             disparity_metrics(sg, frame.disparity, frame.valid)["bad2"], abs=1e-9)
         direct.append((result.disparity, frame.disparity, frame.valid))
@@ -67,7 +68,7 @@ def test_numbers_equal_direct_pipeline_and_metrics(setup: dict) -> None:
 
 def test_output_bag_has_the_node_topics(setup: dict) -> None:
     pipe = StereoPipeline.from_model(str(setup["preset"]))
-    fields = disparity_fields(pipe)
+    fields = disparity_fields(PipelineFacts.of(pipe))
     with open_bag(setup["out"] / "bag") as bag:
         assert bag.topics == {"/cam/disparity": M.DISPARITY, "/cam/attention": M.IMAGE,
                               "/cam/right/disparity": M.DISPARITY, "/cam/right/attention": M.IMAGE,

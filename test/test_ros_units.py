@@ -13,7 +13,7 @@ from lrcr_ros.ros.diagnostics import NodeStats, Throttle, key_values, status_lev
 from lrcr_ros.ros.disparity_fields import (StereoCalibration, disparity_range, invalid_value, mark_invalid,
                                            valid_window)
 from lrcr_ros.ros.image_codec import ImageError, decode_image
-from lrcr_ros.ros.node import restore_size, scaled_size, silence_hint
+from lrcr_ros.ros.node import scaled_size, silence_hint
 from lrcr_ros.ros.params import STATIC_PARAMS, ParamSpec, live_params
 from lrcr_ros.ros.sync import StereoSynchronizer
 from lrcr_ros.ros.worker import LatestWorker
@@ -239,6 +239,7 @@ def test_messages_round_trip():
     from std_msgs.msg import Header
 
     from lrcr_ros.ros import messages
+    from lrcr_ros.ros.outputs import DisparityOutput
 
     header = Header(frame_id="cam")
     header.stamp.sec, header.stamp.nanosec = 5, 7
@@ -255,7 +256,8 @@ def test_messages_round_trip():
     assert (calib.f, calib.t, calib.cx, calib.cx_right) == (500.0, pytest.approx(0.2), 318.0, 320.0)
     assert messages.calibration(left, None) == StereoCalibration(0.0, 0.0)
 
-    msg = messages.disparity_image(values, header, calib, 0.0, 63.0, 0.0625, valid_window(3, 4, 1, border=0))
+    msg = messages.disparity_image(DisparityOutput("cam", values, calib.f, calib.t, 0.0, 63.0, 0.0625,
+                                                   valid_window(3, 4, 1, border=0)), header)
     assert (msg.f, msg.min_disparity, msg.max_disparity, msg.delta_d) == (500.0, 0.0, 63.0, 0.0625)
     assert (msg.valid_window.x_offset, msg.valid_window.width) == (1, 3)
     assert msg.header.stamp.nanosec == 7 and msg.image.header.frame_id == "cam"
@@ -299,10 +301,6 @@ def test_valid_window_views_and_disparity_range():
 def test_node_helpers():
     assert scaled_size(480, 640, 0.5) == (240, 320)
     assert scaled_size(20, 20, 0.1) == (12, 12)
-    small = np.array([[1.0, 3.0]], np.float32)
-    up = restore_size(small, 2, 4, factor=2.0)
-    assert up.shape == (2, 4) and up.min() == pytest.approx(2.0) and up.max() == pytest.approx(6.0)
-    np.testing.assert_array_equal(restore_size(small, 1, 2, 2.0), small * 2)
     assert "no publisher" in silence_hint("/l", [], False)
     hint = silence_hint("/l", [("cam", "best_effort")], subscribed_reliable=True)
     assert "input_qos:=sensor_data" in hint and "cam" in hint

@@ -14,8 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..ros.outputs import FrameIds, PipelineFacts, disparity_fields
 from .figures import pick_frames
-from .node_outputs import disparity_fields, evaluated_disparity, node_messages
+from .node_outputs import evaluated_disparity, node_messages
 from .output import STORAGES, BagWriter, StagedOutput
 from .reader import FramePlan, Topics, iter_frames, plan_frames, resolve_topics
 from .recorder import RunRecorder
@@ -93,7 +94,7 @@ def evaluate_bag(bag_path: str | Path, output: str | Path, *, model: str = "defa
         with bag:
             pipe = StereoPipeline.from_model(model, device=device, max_disparity=max_disparity, steps=steps,
                                              threads=threads)
-            fields = disparity_fields(pipe)
+            fields = disparity_fields(PipelineFacts.of(pipe))
             recorder = RunRecorder(fields.max_disparity, pick_frames(figure_frames, len(plan.stamps)), sgbm)
             staged.work.mkdir(parents=True)
             start = time.perf_counter()
@@ -128,8 +129,8 @@ def _evaluate_frame(pipe: Any, fields: Any, frame: Any, topics: Topics, recorder
     except InputError as exc:
         recorder.reject(frame, str(exc))
         return
-    for topic, msg in node_messages(result, fields, frame.calibration, frame.stamp, frame.left_frame_id,
-                                    frame.right_frame_id, topics.namespace):
+    for topic, msg in node_messages(result, PipelineFacts.of(pipe), frame.calibration, frame.stamp,
+                                    FrameIds(frame.left_frame_id, frame.right_frame_id), topics.namespace):
         out.write(topic, msg, frame.stamp)
     step_maps = [evaluated_disparity(s.disparity, fields) for s in result.steps]
     score = recorder.add(frame, evaluated_disparity(result.disparity, fields), result.attention, step_maps,

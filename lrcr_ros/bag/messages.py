@@ -1,9 +1,10 @@
 """rosbags messages <-> numpy for the bag tools, with the same field values the stereo node publishes.
 
-Builders take numpy arrays and a stamp in nanoseconds and return rosbags message objects (typestore
-``ROS2_JAZZY``); decoders take deserialised messages and return arrays. Image layout goes through
-:mod:`lrcr_ros.ros.image_codec` and the DisparityImage numbers through :mod:`lrcr_ros.ros.disparity_fields`,
-exactly as the node does, so a bag made offline and one recorded from the node hold the same bytes.
+Builders take numpy arrays (or the node's outputs from :mod:`lrcr_ros.ros.outputs`) and a stamp in nanoseconds
+and return rosbags message objects (typestore ``ROS2_JAZZY``); decoders take deserialised messages and return
+arrays. Image layout goes through :mod:`lrcr_ros.ros.image_codec` and the output values through
+:mod:`lrcr_ros.ros.outputs`, exactly as the node does, so a bag made offline and one recorded from the node hold
+the same bytes.
 
 Ground truth on ``gt/disparity`` is a DisparityImage with ``min_disparity = 0`` whose unknown pixels hold
 ``invalid_value(0) = -1`` (below ``min_disparity``, the DisparityImage convention); reading accepts NaN/inf as
@@ -19,8 +20,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..ros.disparity_fields import StereoCalibration, ValidWindow, invalid_value, valid_window
+from ..ros.disparity_fields import StereoCalibration, ValidWindow, invalid_value
 from ..ros.image_codec import DecodedImage, decode_image, encode_image
+from ..ros.outputs import DisparityOutput, ImageOutput, Output
 
 IMAGE = "sensor_msgs/msg/Image"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
@@ -165,31 +167,33 @@ def _roi(window: ValidWindow) -> Any:
                                                   height=window.height, width=window.width, do_rectify=False)
 
 
-def disparity_message(disparity: np.ndarray, stamp: int, frame_id: str, calib: StereoCalibration,
-                      max_disparity: float, delta_d: float, min_disparity: float = 0.0,
-                      window: ValidWindow | None = None) -> Any:
-    """stereo_msgs/DisparityImage as the node publishes it: 32FC1, non-finite pixels set to
-    ``invalid_value(min_disparity)``, ``f``/``t`` from the calibration, ``valid_window`` inside the image."""
-    d = np.array(disparity, np.float32, copy=True)
-    d[~np.isfinite(d)] = invalid_value(min_disparity)
-    h, w = d.shape
-    win = window if window is not None else valid_window(h, w, int(np.ceil(max_disparity)))
-    return _t(DISPARITY)(header=header(stamp, frame_id), image=image_message(d, stamp, frame_id, "32FC1"),
-                         f=float(calib.f), t=float(calib.t), valid_window=_roi(win),
-                         min_disparity=float(min_disparity), max_disparity=float(max_disparity),
-                         delta_d=float(delta_d))
+def disparity_message(out: DisparityOutput, stamp: int) -> Any:
+    """stereo_msgs/DisparityImage of a :class:`DisparityOutput`, as the node publishes it (32FC1)."""
+    return _t(DISPARITY)(header=header(stamp, out.frame_id),
+                         image=image_message(out.disparity, stamp, out.frame_id, "32FC1"),
+                         f=float(out.f), t=float(out.t), valid_window=_roi(out.window),
+                         min_disparity=float(out.min_disparity), max_disparity=float(out.max_disparity),
+                         delta_d=float(out.delta_d))
+
+
+def output_message(out: Output, stamp: int) -> Any:
+    """The rosbags message of one of the node's outputs (:mod:`lrcr_ros.ros.outputs`)."""
+    if isinstance(out, DisparityOutput):
+        return disparity_message(out, stamp)
+    if isinstance(out, ImageOutput):
+        return image_message(out.pixels, stamp, out.frame_id, "32FC1")
+    raise TypeError(f"no rosbags message for {type(out).__name__}")
 
 
 def gt_disparity_message(disparity: np.ndarray, valid: np.ndarray, stamp: int, frame_id: str,
                          calib: StereoCalibration, max_disparity: float) -> Any:
-    """Ground truth as a DisparityImage: unknown pixels (``~valid``) at ``invalid_value(0) = -1``."""
+    """Ground truth as a DisparityImage: unknown pixels (``~valid``) at ``invalid_value(0) = -1``, the whole
+    image as valid window."""
     d = np.array(disparity, np.float32, copy=True)
     d[~(np.asarray(valid, bool) & np.isfinite(d))] = invalid_value(GT_MIN_DISPARITY)
     h, w = d.shape
-    return _t(DISPARITY)(header=header(stamp, frame_id), image=image_message(d, stamp, frame_id, "32FC1"),
-                         f=float(calib.f), t=float(calib.t), valid_window=_roi(ValidWindow(0, 0, w, h)),
-                         min_disparity=GT_MIN_DISPARITY, max_disparity=float(max_disparity),
-                         delta_d=GT_DELTA_D)
+    return disparity_message(DisparityOutput(frame_id, d, float(calib.f), float(calib.t), GT_MIN_DISPARITY,
+                                             float(max_disparity), GT_DELTA_D, ValidWindow(0, 0, w, h)), stamp)
 
 
 # -- decoders ------------------------------------------------------------------------------------------------

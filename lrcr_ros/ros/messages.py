@@ -1,6 +1,6 @@
 """rclpy messages <-> numpy for the stereo node: Image decoding, 32FC1 images, DisparityImage, PointCloud2.
 
-The numbers come from :mod:`lrcr_ros.ros.disparity_fields` and the pixel layout from
+The values come from :mod:`lrcr_ros.ros.outputs` (:func:`output_message` converts one) and the pixel layout from
 :mod:`lrcr_ros.ros.image_codec`, which the bag tools use too.
 """
 from __future__ import annotations
@@ -10,8 +10,9 @@ from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
 from std_msgs.msg import Header
 from stereo_msgs.msg import DisparityImage
 
-from .disparity_fields import StereoCalibration, ValidWindow
+from .disparity_fields import StereoCalibration
 from .image_codec import DecodedImage, decode_image, encode_image
+from .outputs import CloudOutput, DisparityOutput, ImageOutput, Output
 
 POINT_FIELDS = ("x", "y", "z", "intensity")
 
@@ -40,18 +41,29 @@ def image_pixels(msg: Image) -> np.ndarray:
     return decode(msg).pixels
 
 
-def disparity_image(disparity: np.ndarray, header: Header, calib: StereoCalibration, min_disparity: float,
-                    max_disparity: float, delta_d: float, window: ValidWindow) -> DisparityImage:
+def disparity_image(out: DisparityOutput, header: Header) -> DisparityImage:
     """A stereo_msgs/DisparityImage as stereo_image_proc's disparity node fills it."""
-    msg = DisparityImage(header=header, image=float_image(disparity, header), f=float(calib.f), t=float(calib.t),
-                         min_disparity=float(min_disparity), max_disparity=float(max_disparity),
-                         delta_d=float(delta_d))
-    msg.valid_window.x_offset = int(window.x_offset)
-    msg.valid_window.y_offset = int(window.y_offset)
-    msg.valid_window.width = int(window.width)
-    msg.valid_window.height = int(window.height)
+    msg = DisparityImage(header=header, image=float_image(out.disparity, header), f=float(out.f), t=float(out.t),
+                         min_disparity=float(out.min_disparity), max_disparity=float(out.max_disparity),
+                         delta_d=float(out.delta_d))
+    msg.valid_window.x_offset = int(out.window.x_offset)
+    msg.valid_window.y_offset = int(out.window.y_offset)
+    msg.valid_window.width = int(out.window.width)
+    msg.valid_window.height = int(out.window.height)
     msg.valid_window.do_rectify = False
     return msg
+
+
+def output_message(out: Output, stamped: Header) -> DisparityImage | Image | PointCloud2:
+    """The rclpy message of one output, with ``stamped``'s stamp and the output's frame_id."""
+    header = copy_header(stamped, frame_id=out.frame_id)
+    if isinstance(out, DisparityOutput):
+        return disparity_image(out, header)
+    if isinstance(out, ImageOutput):
+        return float_image(out.pixels, header)
+    if isinstance(out, CloudOutput):
+        return point_cloud(out.xyz, out.intensity, header)
+    raise TypeError(f"not an output: {type(out).__name__}")
 
 
 def calibration(left: CameraInfo | None, right: CameraInfo | None) -> StereoCalibration:

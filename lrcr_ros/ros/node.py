@@ -45,14 +45,6 @@ def scaled_size(height: int, width: int, scale: float) -> tuple[int, int]:
     return max(12, round(height * scale)), max(12, round(width * scale))
 
 
-def restore_size(values: np.ndarray, height: int, width: int, factor: float = 1.0) -> np.ndarray:
-    """Bilinear resize of a map back to (height, width), values multiplied by ``factor``."""
-    if values.shape == (height, width):
-        return values if factor == 1.0 else values * np.float32(factor)
-    out = cv2.resize(values, (width, height), interpolation=cv2.INTER_LINEAR)
-    return out * np.float32(factor) if factor != 1.0 else out
-
-
 def silence_hint(topic: str, publishers: list[tuple[str, str]], subscribed_reliable: bool) -> str:
     """Why ``topic`` may be silent, from its publishers' (node name, reliability) pairs."""
     if not publishers:
@@ -79,9 +71,8 @@ def _build_node_class():
     from ..pipeline import StereoPipeline, to_gray
     from . import messages
     from .diagnostics import NodeStats, Throttle, diagnostic_array, status_level
-    from .disparity_fields import (depth_from_disparity, disparity_range, mark_invalid, points_from_disparity,
-                                   valid_window)
     from .image_codec import ImageError
+    from .outputs import FrameIds, OutputSelection, PipelineFacts, build_outputs
     from .params import STATIC_PARAMS, declare, live_params
     from .sync import StereoSynchronizer, stamp_to_ns
     from .worker import LatestWorker
@@ -279,40 +270,31 @@ def _build_node_class():
             except InputError as exc:
                 self._bad_input("invalid_image", str(exc))
                 return
-            factor = w / work_l.shape[1]
-            self._publish(pair, result, gray_l, h, w, factor, live)
+            self._publish(pair, result, gray_l, h, w, live)
 
-        def _publish(self, pair: StereoSet, result: Any, gray_left: np.ndarray, h: int, w: int, factor: float,
+        def _output_publishers(self) -> dict[str, Any]:
+            """Output topic -> its publisher (None where that output is switched off)."""
+            return {"disparity": self.pub_disparity, "attention": self.pub_attention,
+                    "right/disparity": self.pub_right_disparity, "right/attention": self.pub_right_attention,
+                    "depth": self.pub_depth, "points2": self.pub_points}
+
+        def _publish(self, pair: StereoSet, result: Any, gray_left: np.ndarray, h: int, w: int,
                      live: dict[str, Any]) -> None:
             calib = messages.calibration(pair.left_info, pair.right_info)
             if not calib.valid:
                 self._warn_once("no_camera_info", "no usable camera_info (right P matrix) with the images: "
                                 "publishing disparity with f = t = 0; depth and points2 need camera_info")
-            preset = self.pipeline.preset
-            min_d, max_d = disparity_range(preset.num_disparities, float(preset.scale) / factor)
-            delta_d = self.pipeline.delta_d * factor
-            max_px = int(np.ceil(max_d))
-            header = messages.copy_header(pair.left.header)
-            disp = mark_invalid(restore_size(result.disparity, h, w, factor), min_d)
-            self.pub_disparity.publish(messages.disparity_image(
-                disp, header, calib, min_d, max_d, delta_d, valid_window(h, w, max_px)))
-            attention = np.clip(restore_size(result.attention, h, w), 0.0, 1.0)
-            if self.pub_attention is not None:
-                self.pub_attention.publish(messages.float_image(attention, header))
-            if self.pub_right_disparity is not None and result.disparity_right is not None:
-                right_header = messages.copy_header(pair.left.header, frame_id=pair.right.header.frame_id)
-                disp_r = mark_invalid(restore_size(result.disparity_right, h, w, factor), min_d)
-                self.pub_right_disparity.publish(messages.disparity_image(
-                    disp_r, right_header, calib, min_d, max_d, delta_d, valid_window(h, w, max_px, view="right")))
-                if self.pub_right_attention is not None:
-                    att_r = np.clip(restore_size(result.attention_right, h, w), 0.0, 1.0)
-                    self.pub_right_attention.publish(messages.float_image(att_r, right_header))
-            if calib.valid and self.pub_depth is not None:
-                self.pub_depth.publish(messages.float_image(depth_from_disparity(disp, calib, min_d), header))
-            if calib.valid and self.pub_points is not None:
-                xyz, idx = points_from_disparity(disp, calib, min_d)
-                keep = attention.ravel()[idx] <= float(live["points2_attention_threshold"])
-                self.pub_points.publish(messages.point_cloud(xyz[keep], gray_left.ravel()[idx][keep], header))
+            publishers = self._output_publishers()
+            select = OutputSelection(attention=publishers["attention"] is not None,
+                                     right=publishers["right/disparity"] is not None,
+                                     depth=publishers["depth"] is not None,
+                                     points2=publishers["points2"] is not None)
+            outputs = build_outputs(result, calib, PipelineFacts.of(self.pipeline),
+                                    FrameIds(pair.left.header.frame_id, pair.right.header.frame_id), select,
+                                    size=(h, w), intensity=gray_left,
+                                    points_threshold=float(live["points2_attention_threshold"]))
+            for topic, out in outputs.items():
+                publishers[topic].publish(messages.output_message(out, pair.left.header))
             self.stats.count("pairs_published")
             self.stats.output(time.monotonic() - pair.synced_at)
 
