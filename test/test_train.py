@@ -30,7 +30,7 @@ TINY_PRESET = {
 
 def write_config(path: Path, **kw) -> Path:
     cfg = {"stage": "lrcr_stage1", "preset": TINY_PRESET, "name": "t1", "output": str(path.parent / "run1"),
-           "steps": 1, "epochs": 1, "batch_size": 2, "lr": 0.003, "seed": 0, "threads": 1,
+           "steps": 1, "epochs": 1, "batch_size": 2, "lr": 0.003, "seed": 0, "threads": 1, "peak_loss_weight": 0.5,
            "real_validation": False, "cache_dir": str(path.parent / "cache"),
            "data": {"train_samples": 4, "val_samples": 2, "height": 48, "width": 96, "seed": 5,
                     "synthetic": {"max_disparity": 16}}}
@@ -146,3 +146,19 @@ def test_volume_cache_returns_the_same_volumes(tmp_path: Path):
                          1, False)
     for a, b in zip(first.items, rebuilt.items):
         assert torch.allclose(a[0].float(), b[0].float(), atol=1e-2) and torch.equal(a[2], b[2])
+
+
+def test_peak_loss_prefers_one_sharp_peak_at_the_truth():
+    from lrcr_ros.train.lrcr_trainer import peak_loss
+
+    gt = torch.full((1, 1, 1, 1), 2.25)
+    valid = torch.ones_like(gt, dtype=torch.bool)
+    sharp = torch.full((1, 6, 1, 1), 10.0)
+    sharp[0, 2] = sharp[0, 3] = 0.0
+    blend = torch.full((1, 6, 1, 1), 10.0)
+    blend[0, 0] = blend[0, 5] = 0.0  # soft-argmin of this blend is 2.5, close to the truth, but no peak there
+    assert peak_loss(sharp, gt, valid) < peak_loss(blend, gt, valid)
+    # value: -(0.75 log p2 + 0.25 log p3) with p2 = p3 ~ 1/2
+    p = torch.softmax(-sharp, 1)[0, :, 0, 0]
+    expect = -(0.75 * torch.log(p[2]) + 0.25 * torch.log(p[3]))
+    assert peak_loss(sharp, gt, valid).item() == pytest.approx(expect.item(), rel=1e-5)

@@ -5,10 +5,12 @@ preset: lrcr_cpu
 name: stage1
 output: runs/default/stage1
 steps: 1
-epochs: 4
+epochs: 3
 batch_size: 4
 optimizer: adam
-lr: 0.001
+peak_loss_weight: 1.0
+grad_clip: 5.0
+lr: 0.002
 seed: 0
 threads: 2
 real_validation: true

@@ -9,6 +9,8 @@ steps: 5
 epochs: 1
 batch_size: 2
 optimizer: adam
+peak_loss_weight: 1.0
+grad_clip: 5.0
 lr: 0.0005
 seed: 0
 threads: 2

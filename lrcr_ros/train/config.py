@@ -46,6 +46,7 @@ class TrainConfig:
     lr_gamma: float = 0.1
     weight_decay: float = 0.0
     grad_clip: float = 1.0
+    peak_loss_weight: float = 0.0  # add this x the cross-entropy at the true disparity to the L1 (0: the paper)
     seed: int = 0
     device: str = "cpu"
     amp: bool = False  # bf16 autocast on CUDA

@@ -45,23 +45,49 @@ def masked_l1(pred: Tensor, gt: Tensor, valid: Tensor) -> Tensor:
     return (pred - gt).abs().mul(valid).sum() / n.clamp_min(1)
 
 
-def step_losses(disp_left: list[Tensor], disp_right: list[Tensor], batch: VolumeBatch) -> list[Tensor]:
-    """Per recurrent step: the mean of the left and right views' L1 losses."""
-    return [0.5 * (masked_l1(dl, batch.gt_l, batch.valid_l) + masked_l1(dr, batch.gt_r, batch.valid_r))
-            for dl, dr in zip(disp_left, disp_right)]
+def peak_loss(cost: Tensor, gt: Tensor, valid: Tensor) -> Tensor:
+    """Cross-entropy of ``softmax(-cost)`` against the true disparity, split between its two nearest levels.
+
+    Rewards one sharp peak at the right disparity (what a winner-takes-all or local read-out returns), where
+    the L1 of the soft-argmin alone is satisfied by a blend of two peaks.
+    """
+    dnum = cost.shape[1]
+    logp = torch.log_softmax(-cost, dim=1)
+    g = gt.clamp(0, dnum - 1)
+    lo = g.floor().long().clamp(max=dnum - 2)
+    w_hi = g - lo.to(g.dtype)
+    nll = -((1 - w_hi) * torch.gather(logp, 1, lo) + w_hi * torch.gather(logp, 1, lo + 1))
+    return nll.mul(valid).sum() / valid.sum().clamp_min(1)
+
+
+def step_losses(out: "StepOutputs", batch: VolumeBatch, peak_weight: float = 0.0) -> list[Tensor]:
+    """Per recurrent step: the mean over both views of L1 (+ ``peak_weight`` x :func:`peak_loss`)."""
+    losses = []
+    for k in range(len(out[0])):
+        loss = 0.5 * (masked_l1(out[0][k], batch.gt_l, batch.valid_l) + masked_l1(out[1][k], batch.gt_r,
+                                                                                   batch.valid_r))
+        if peak_weight:
+            loss = loss + peak_weight * 0.5 * (peak_loss(out[2][k], batch.gt_l, batch.valid_l)
+                                               + peak_loss(out[3][k], batch.gt_r, batch.valid_r))
+        losses.append(loss)
+    return losses
+
+
+StepOutputs = tuple[tuple[Tensor, ...], tuple[Tensor, ...], tuple[Tensor, ...], tuple[Tensor, ...]]
 
 
 class StepDisparities(torch.nn.Module):
-    """The LRCR as a module returning only what the loss uses (every step's disparities of both views), so
-    DistributedDataParallel can tell used from unused parameters (stage 1 never touches the recurrent ones)."""
+    """The LRCR as a module returning only what the loss uses (every step's disparities and cost tensors of
+    both views), so DistributedDataParallel can tell used from unused parameters (stage 1 never touches the
+    recurrent ones)."""
 
     def __init__(self, lrcr: LRCR) -> None:
         super().__init__()
         self.lrcr = lrcr
 
-    def forward(self, vol_l: Tensor, vol_r: Tensor, steps: int) -> tuple[tuple[Tensor, ...], tuple[Tensor, ...]]:
+    def forward(self, vol_l: Tensor, vol_r: Tensor, steps: int) -> StepOutputs:
         out: LRCROutput = self.lrcr(vol_l, vol_r, steps=steps, early_exit=-1.0)
-        return tuple(out.disp_left), tuple(out.disp_right)
+        return tuple(out.disp_left), tuple(out.disp_right), tuple(out.costs_left), tuple(out.costs_right)
 
 
 def training_preset(cfg: TrainConfig) -> Preset:
@@ -216,8 +242,7 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
         for batch in bar:
             batch = batch.to(device)
             with torch.autocast(device_type="cuda", dtype=torch.bfloat16, enabled=use_amp):
-                disp_left, disp_right = lrcr(batch.vol_l, batch.vol_r, steps)
-                losses = step_losses(list(disp_left), list(disp_right), batch)
+                losses = step_losses(lrcr(batch.vol_l, batch.vol_r, steps), batch, cfg.peak_loss_weight)
                 loss = torch.stack(losses).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
