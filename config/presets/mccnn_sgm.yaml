@@ -9,4 +9,4 @@ scale: 1.0
 method: wta
 aggregation: {enabled: true, p1: 0.4, p2: 4.0, gradient_scale: 0.5}
 pad_borders: true
-postprocess: {subpixel: true, median: true, bilateral: true}
+postprocess: {subpixel: true, lr_check: false, median: true, bilateral: true}
