@@ -183,6 +183,10 @@ def test_resolution_sweep_fills_in_sizes_the_table_skipped() -> None:
     assert len(rows) == 1  # 320x240 was not in the table: only in the sweep
     assert res["exponent"] == pytest.approx(1.0)  # the stub's latency is linear in pixels
     assert [p["ms_per_megapixel"] for p in res["points"]] == [10000.0, 10000.0]
+    # the sweep's own cap: 3x --max-run-s (here 1.5 s < the 3.1 s a 640x480 run would take)
+    capped = _StubRunner(max_run_s=0.5)
+    res = bench.resolution_scaling(capped, _StubSGBM(), [], "a", [(320, 240), (640, 480)])
+    assert [j["width"] for j in capped.jobs] == [320] and len(res["points"]) == 1
 
 
 def test_time_limit_skips_the_remaining_measurements() -> None:

@@ -23,6 +23,7 @@ from ..errors import InputError
 from .report import render_markdown
 
 DEFAULT_SIZES = "320x240,640x480,1242x375"
+SWEEP_RUN_FACTOR = 3.0  # the resolution sweep measures sizes the table skips, up to 3x --max-run-s a run
 PAPER_PREFIX = "paper_"  # the paper's untrained, GPU-sized configurations: only when named, at small sizes
 
 
@@ -40,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="stop the timed runs of a measurement once this many seconds are spent (at least 1 run)")
     p.add_argument("--max-run-s", type=float, default=15.0,
                    help="skip a size when one run, extrapolated linearly in pixels from the previous size, would "
-                        "exceed this (0: never skip)")
+                        "exceed this (0: never skip; the resolution sweep allows 3x this)")
     p.add_argument("--max-minutes", type=float, default=10.0,
                    help="start no new measurement after this many minutes (0: no limit); what is left is "
                         "reported as skipped")
@@ -257,12 +258,18 @@ def resolution_scaling(runner: Runner, sgbm: SGBMCache, rows: list[dict[str, Any
     """The preset at every size, reusing the main table's measurements; a size the table skipped (too slow by
     ``--max-run-s``) is measured here and its table row filled in. Fits use the fastest run (the least disturbed
     by other load on the machine)."""
-    points = []
+    points: list[dict[str, Any]] = []
+    limit_ms = SWEEP_RUN_FACTOR * runner.args.max_run_s * 1000.0
     for size in sizes:
         label = size_label(size)
         index = next((k for k, r in enumerate(rows) if r["model"] == preset and r["size"] == label), None)
         found = rows[index] if index is not None else {}
-        if "median_ms" not in found and "error" not in found:
+        if "median_ms" not in found and "error" not in found:  # not measured yet, or skipped as too slow
+            if points and limit_ms > 0:
+                last = points[-1]
+                estimate = last["min_ms"] * size[0] * size[1] / (last["megapixels"] * 1e6)
+                if estimate > limit_ms:
+                    continue
             res = runner.run({"kind": "pipeline", "model": preset, "width": size[0], "height": size[1]},
                              f"scaling: {preset} {label}")
             found = {"model": preset, "preset": Path(preset).stem, "size": label, "width": size[0],
@@ -384,11 +391,11 @@ def write_atomically(path: Path, text: str) -> None:
 
 def apply_quick(args: argparse.Namespace) -> None:
     """``--quick``: at most 2 timed runs, 4 s of timed runs, 10 s per run before larger sizes are skipped and
-    5 minutes in all."""
+    6 minutes in all."""
     args.runs = min(args.runs, 2)
     args.budget_s = min(args.budget_s, 4.0)
     args.max_run_s = min(args.max_run_s, 10.0) if args.max_run_s > 0 else 10.0
-    args.max_minutes = min(args.max_minutes, 5.0) if args.max_minutes > 0 else 5.0
+    args.max_minutes = min(args.max_minutes, 6.0) if args.max_minutes > 0 else 6.0
 
 
 LATENCY_METHOD = ("wall time of StereoPipeline(left, right, right_view=False) per call (preprocessing to the "
@@ -415,24 +422,32 @@ def settings_record(args: argparse.Namespace, sizes: list[tuple[int, int]],
 
 def measure_everything(args: argparse.Namespace, presets: list[str], sizes: list[tuple[int, int]],
                        paper_sizes: list[tuple[int, int]], disparities: list[int]) -> dict[str, Any]:
-    """Each preset at its smallest size, then the small-size scaling sweeps, then the larger sizes (so a run
-    cut short by the time limit still has every preset and the sweeps)."""
+    """Each preset at its smallest size, then the scaling sweeps (the resolution sweep fills in the scaling
+    preset's larger sizes), then the other larger sizes: a run cut short by the time limit still has every
+    preset and the sweeps."""
     runner = Runner(args)
     sgbm = SGBMCache(runner)
     plan = preset_plan(presets, sizes, paper_sizes)
     first = [(n, s) for k, (n, s) in enumerate(plan) if n not in {m for m, _ in plan[:k]}]
     rows = measure_presets(runner, sgbm, first)
+    # placeholders for the larger sizes, so the resolution sweep can fill in its preset's rows
+    rows += [{"model": n, "preset": Path(n).stem, "size": size_label(s), "width": s[0], "height": s[1],
+              "pending": True} for n, s in plan if (n, s) not in first]
     scaling: dict[str, Any] = {}
     if not args.no_scaling:
         steps_preset, why = pick_steps_preset(args.steps_preset)
+        scaling["resolution"] = resolution_scaling(runner, sgbm, rows, args.scaling_preset, sizes)
         scaling["max_disparity"] = disparity_scaling(runner, sgbm, args.disparity_preset, sizes[0], disparities)
         scaling["steps"] = steps_scaling(runner, steps_preset, why, sizes[0], args.max_steps)
-    rows += measure_presets(runner, sgbm, [p for p in plan if p not in first], rows)
-    out: dict[str, Any] = {
-        "results": sorted(rows, key=lambda r: (presets.index(r["model"]), r["width"] * r["height"]))}
-    if not args.no_scaling:
-        out["scaling"] = {"resolution": resolution_scaling(runner, sgbm, out["results"], args.scaling_preset,
-                                                           sizes), **scaling}
+    pending = [k for k, r in enumerate(rows) if r.get("pending")]
+    measured = measure_presets(runner, sgbm, [(rows[k]["model"], (rows[k]["width"], rows[k]["height"]))
+                                              for k in pending], [r for r in rows if "min_ms" in r])
+    for k, row in zip(pending, measured):
+        rows[k] = row
+    out: dict[str, Any] = {"results": sorted(rows, key=lambda r: (presets.index(r["model"]),
+                                                                   r["width"] * r["height"]))}
+    if scaling:
+        out["scaling"] = scaling
     out["sgbm"] = sgbm.rows()
     return out
 
