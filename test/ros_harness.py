@@ -4,12 +4,14 @@ Not a test module (no ``test_`` prefix); the ``test_ros_*`` modules import it.
 """
 from __future__ import annotations
 
+import copy
 import os
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -41,9 +43,12 @@ def ros_env(domain_id: int, extra: dict[str, str] | None = None) -> dict[str, st
     return env
 
 
-def write_tiny_preset(folder: Path) -> Path:
+def write_tiny_preset(folder: Path, **postprocess: bool) -> Path:
+    """``folder/tiny.yaml``: :data:`TINY_PRESET`, with ``postprocess`` switches (e.g. ``median=False``) changed."""
+    preset = copy.deepcopy(TINY_PRESET)
+    preset["postprocess"].update(postprocess)
     path = folder / "tiny.yaml"
-    path.write_text(yaml.safe_dump(TINY_PRESET))
+    path.write_text(yaml.safe_dump(preset))
     return path
 
 
@@ -67,6 +72,11 @@ def motorcycle_pair(height: int = 120, width: int = 160) -> tuple[np.ndarray, np
         top = (small.shape[0] - height) // 2
         out.append(np.ascontiguousarray(small[top: top + height]))
     return out[0], out[1]
+
+
+def gray(rgb: np.ndarray) -> np.ndarray:
+    """float32 luma of an RGB image (ITU-R 601 weights), computed here independently of the pipeline."""
+    return rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
 
 
 def rss_kib(pid: int) -> int:
@@ -111,6 +121,22 @@ class NodeProcess:
                 self.proc.wait(5)
         self._log.close()
         return self.proc.returncode
+
+
+@contextmanager
+def running_node(tester: "Tester", folder: Path, params: dict[str, Any], domain_id: int,
+                 prime_camera_info: bool = True, log_chars: int | None = None,
+                 **process_args: Any) -> Iterator[NodeProcess]:
+    """A :class:`NodeProcess` the tester has seen ready; on exit it is stopped and its log (the last
+    ``log_chars`` characters) printed. ``process_args`` go to :class:`NodeProcess` (command, env, ros_args)."""
+    proc = NodeProcess(folder, params, domain_id, **process_args)
+    try:
+        tester.wait_ready(proc, prime_camera_info=prime_camera_info)
+        yield proc
+    finally:
+        proc.stop()
+        log = proc.log()
+        print(log if log_chars is None else log[-log_chars:])
 
 
 def diag_values(array_msg: Any) -> dict[str, str]:
@@ -233,6 +259,13 @@ class Tester:
         self.pubs["left_image"].publish(left)
         self.pubs["right_image"].publish(right)
 
+    def send(self, pair: tuple[np.ndarray, np.ndarray], sec: int, **kw: Any) -> int:
+        """Publish an RGB pair as :func:`stereo_msgs_for` makes it (camera_info included unless
+        ``with_info=False``) at stamp ``sec``; returns the stamp in nanoseconds."""
+        left, right, infos = stereo_msgs_for(pair[0], pair[1], sec, **kw)
+        self.publish(left, right, infos)
+        return sec * 1_000_000_000
+
     def reply_to(self, stamp_ns: int, topic: str = "disparity", timeout: float = 30.0) -> Any:
         from lrcr_ros.ros.sync import stamp_to_ns
 
@@ -330,6 +363,11 @@ def valid_disparity(d: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(d) & (d >= 0), d, -1.0).astype(np.float32)
 
 
+def assert_disparity_close(got: np.ndarray, expected_disparity: np.ndarray, atol: float = 1e-4) -> None:
+    """A published disparity equals the pipeline's ``expected_disparity`` with invalid pixels at -1."""
+    np.testing.assert_allclose(got, valid_disparity(expected_disparity), atol=atol)
+
+
 def assert_disparity_reply(msg: Any, expected_disparity: np.ndarray, f: float = FOCAL, t: float = BASELINE) -> None:
     """A DisparityImage reply to a pair sent by :func:`stereo_msgs_for`: left header, f and t, 32FC1 of the
     input size, values equal to ``expected_disparity`` (StereoPipeline on the same pair)."""
@@ -337,7 +375,7 @@ def assert_disparity_reply(msg: Any, expected_disparity: np.ndarray, f: float = 
     assert msg.header.frame_id == FRAME_LEFT and msg.image.header.frame_id == FRAME_LEFT
     assert (msg.image.encoding, msg.image.height, msg.image.width) == ("32FC1", h, w)
     assert abs(msg.f - f) < 1e-4 and abs(msg.t - t) < 1e-6, (msg.f, msg.t)
-    np.testing.assert_allclose(disparity_array(msg), valid_disparity(expected_disparity), atol=1e-4)
+    assert_disparity_close(disparity_array(msg), expected_disparity)
 
 
 def write_random_lrcr_checkpoint(folder: Path, seed: int = 0) -> Path:

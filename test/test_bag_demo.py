@@ -2,27 +2,22 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-import yaml
 
 from lrcr_ros.cli import run_command
 
+from ros_harness import ros_env, write_tiny_preset
+
 DOMAIN_ID = 67
-TINY = {"name": "tiny", "description": "test preset", "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"},
-        "cost_head": "fast", "max_disparity": 16, "scale": 0.5, "method": "wta",
-        "postprocess": {"subpixel": True, "median": True, "bilateral": False}}
 
 
 def test_demo_end_to_end(tmp_path: Path) -> None:
-    preset = tmp_path / "tiny.yaml"
-    preset.write_text(yaml.safe_dump(TINY))
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               OMP_NUM_THREADS="1")
+    preset = write_tiny_preset(tmp_path)
+    env = ros_env(DOMAIN_ID)
     out = tmp_path / "demo"
     proc = subprocess.run([sys.executable, "-m", "lrcr_ros", "demo", "--output", str(out), "--model", str(preset)],
                           env=env, capture_output=True, text=True, timeout=400)

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-import yaml
 
 from lrcr_ros.bag import messages as M
 from lrcr_ros.bag.evaluate import evaluate_bag
@@ -21,9 +20,8 @@ from lrcr_ros.pipeline import StereoPipeline
 from lrcr_ros.ros.disparity_fields import depth_from_disparity, valid_window
 from lrcr_ros.ros.outputs import PipelineFacts, disparity_fields
 
-TINY = {"name": "tiny", "description": "test preset", "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"},
-        "cost_head": "fast", "max_disparity": 16, "scale": 0.5, "method": "wta",
-        "postprocess": {"subpixel": True, "median": True, "bilateral": False}}
+from ros_harness import write_tiny_preset
+
 H, W, N = 120, 160, 3
 
 
@@ -31,8 +29,7 @@ H, W, N = 120, 160, 3
 def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
     torch.set_num_threads(1)
     folder = tmp_path_factory.mktemp("bag_eval")
-    preset = folder / "tiny.yaml"
-    preset.write_text(yaml.safe_dump(TINY))
+    preset = write_tiny_preset(folder)
     frames = list(synthetic_frames(N, 11, H, W, 16))
     bag = folder / "in_bag"
     write_bag(frames, bag, prefix="/cam", rate=5.0)

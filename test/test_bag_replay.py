@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from lrcr_ros.bag import messages as M
 from lrcr_ros.bag.evaluate import evaluate_bag
@@ -19,11 +18,10 @@ from lrcr_ros.bag.source import open_bag
 from lrcr_ros.bag.sources import synthetic_frames
 from lrcr_ros.errors import InputError
 
+from ros_harness import write_tiny_preset
+
 DOMAIN_ID = 64
 H, W, N = 96, 128, 4
-TINY = {"name": "tiny", "description": "test preset", "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"},
-        "cost_head": "fast", "max_disparity": 16, "scale": 0.5, "method": "wta",
-        "postprocess": {"subpixel": True, "median": True, "bilateral": False}}
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -44,8 +42,7 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
     torch.set_num_threads(1)
     folder = tmp_path_factory.mktemp("replay")
-    preset = folder / "tiny.yaml"
-    preset.write_text(yaml.safe_dump(TINY))
+    preset = write_tiny_preset(folder)
     bag = folder / "in"
     write_bag(synthetic_frames(N, 21, H, W, 16), bag, prefix="/robot/stereo", rate=2.0)
     offline = evaluate_bag(bag, folder / "offline", model=str(preset), progress=False)

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-import yaml
 
 from lrcr_ros.bag import messages as M
 from lrcr_ros.bag.evaluate import evaluate_bag
@@ -21,11 +20,10 @@ from lrcr_ros.bag.sources import SourceFrame, synthetic_frames
 from lrcr_ros.cli import run_command
 from lrcr_ros.errors import InputError
 
+from ros_harness import write_tiny_preset
+
 H, W = 96, 128
 T0 = 1_700_000_000_000_000_000
-TINY = {"name": "tiny", "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"}, "cost_head": "fast",
-        "max_disparity": 16, "scale": 0.5, "method": "wta",
-        "postprocess": {"subpixel": True, "median": False, "bilateral": False}}
 
 
 @pytest.fixture(scope="module")
@@ -36,9 +34,7 @@ def frames() -> list[SourceFrame]:
 
 @pytest.fixture(scope="module")
 def preset(tmp_path_factory: pytest.TempPathFactory) -> str:
-    path = tmp_path_factory.mktemp("preset") / "tiny.yaml"
-    path.write_text(yaml.safe_dump(TINY))
-    return str(path)
+    return str(write_tiny_preset(tmp_path_factory.mktemp("preset"), median=False))
 
 
 @pytest.fixture(scope="module")

@@ -7,63 +7,24 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
-from ros_harness import (FRAME_LEFT, FRAME_RIGHT, NodeProcess, Tester, disparity_array, image_msg,
-                         motorcycle_pair, stamp, write_tiny_preset)
+from ros_harness import (FRAME_LEFT, FRAME_RIGHT, assert_disparity_close, disparity_array, gray, image_msg,
+                         running_node, stamp)
 
 DOMAIN_ID = 42
 H, W = 96, 128
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    return write_tiny_preset(tmp_path_factory.mktemp("preset"))
-
-
-@pytest.fixture(scope="module")
-def tester():
-    t = Tester(DOMAIN_ID)
-    yield t
-    t.close()
-
-
-@pytest.fixture(scope="module")
 def node(tmp_path_factory, tiny, tester):
     params = {"model": str(tiny), "threads": 1, "diagnostics_period": 0.2, "silent_input_timeout": 1.0}
-    proc = NodeProcess(tmp_path_factory.mktemp("node"), params, DOMAIN_ID)
-    try:
-        tester.wait_ready(proc, prime_camera_info=False)
+    with running_node(tester, tmp_path_factory.mktemp("node"), params, DOMAIN_ID, prime_camera_info=False) as proc:
         yield proc
-    finally:
-        proc.stop()
-        print(proc.log())
-
-
-@pytest.fixture(scope="module")
-def pipe(tiny):
-    torch.set_num_threads(1)
-    from lrcr_ros.pipeline import StereoPipeline
-
-    return StereoPipeline.from_model(str(tiny), threads=1)
-
-
-@pytest.fixture(scope="module")
-def pair():
-    return motorcycle_pair(H, W)
-
-
-def gray(rgb: np.ndarray) -> np.ndarray:
-    return rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
 
 
 def answer(tester, sec, left, right):
     tester.publish(left, right)
     return disparity_array(tester.reply_to(sec * 1_000_000_000))
-
-
-def expect_close(got, want):
-    np.testing.assert_allclose(got, np.where(want >= 0, want, -1.0), atol=1e-4)
 
 
 def test_without_camera_info_publishes_f_t_zero_and_warns_once(node, tester, pair, pipe):
@@ -73,7 +34,7 @@ def test_without_camera_info_publishes_f_t_zero_and_warns_once(node, tester, pai
         msg = tester.reply_to(sec * 1_000_000_000)
         assert (msg.f, msg.t) == (0.0, 0.0)
         assert msg.header.frame_id == FRAME_LEFT
-    expect_close(disparity_array(msg), pipe(pair[0], pair[1], channel_order="rgb").disparity)
+    assert_disparity_close(disparity_array(msg), pipe(pair[0], pair[1], channel_order="rgb").disparity)
     assert node.log().count("no usable camera_info") == 1
 
 
@@ -106,7 +67,7 @@ def test_padded_and_big_endian_inputs_decode(node, tester, pair, pipe, variant):
         m8 = [np.round(g).astype(np.uint8) for g in (gl, gr)]
         msgs = [image_msg(m8[0], "mono8", st, FRAME_LEFT, pad=3), image_msg(m8[1], "8UC1", st, FRAME_RIGHT)]
         want = pipe(m8[0], m8[1], channel_order="gray").disparity
-    expect_close(answer(tester, sec, *msgs), want)
+    assert_disparity_close(answer(tester, sec, *msgs), want)
 
 
 def bad_pair(kind: str, pair, st):
@@ -154,7 +115,7 @@ def test_each_bad_input_is_counted_and_the_next_good_pair_answered(node, tester,
         assert all(m.header.stamp.sec != sec for m in tester.messages("disparity")), \
             "a bad pair must give no output"
         st = stamp(sec + 1)
-        expect_close(answer(tester, sec + 1, image_msg(pair[0], "rgb8", st, FRAME_LEFT),
+        assert_disparity_close(answer(tester, sec + 1, image_msg(pair[0], "rgb8", st, FRAME_LEFT),
                             image_msg(pair[1], "rgb8", st, FRAME_RIGHT)), want)
         assert node.alive(), node.log()
         assert text in node.log(), f"no log line naming {kind!r} ({text!r}):\n{node.log()}"

@@ -8,10 +8,8 @@ import subprocess
 from pathlib import Path
 
 import pytest
-import torch
 
-from ros_harness import (REPO, NodeProcess, Tester, assert_disparity_reply, motorcycle_pair, ros_env,
-                         stereo_msgs_for, write_tiny_preset)
+from ros_harness import REPO, assert_disparity_reply, motorcycle_pair, ros_env, running_node
 
 pytestmark = pytest.mark.colcon
 DOMAIN_ID = 46
@@ -71,24 +69,11 @@ def test_installed_predict_runs(workspace, installed_env, tmp_path):
     assert "usage" in done.stdout.lower()
 
 
-def test_installed_stereo_node_answers_a_pair(workspace, installed_env, tmp_path):
-    tiny = write_tiny_preset(tmp_path)
-    tester = Tester(DOMAIN_ID)
-    node = NodeProcess(tmp_path, {"model": str(tiny), "threads": 1, "diagnostics_period": 0.2}, DOMAIN_ID,
-                       command=[str(workspace / "lrcr_ros/lib/lrcr_ros/stereo_node")], env=installed_env)
-    try:
-        tester.wait_ready(node)
+def test_installed_stereo_node_answers_a_pair(workspace, installed_env, tmp_path, tiny, tester, pipe):
+    params = {"model": str(tiny), "threads": 1, "diagnostics_period": 0.2}
+    with running_node(tester, tmp_path, params, DOMAIN_ID,
+                      command=[str(workspace / "lrcr_ros/lib/lrcr_ros/stereo_node")], env=installed_env) as node:
         pair = motorcycle_pair(96, 128)
-        left, right, infos = stereo_msgs_for(*pair, 300)
-        tester.publish(left, right, infos)
-        msg = tester.reply_to(300 * 1_000_000_000, timeout=60)
-        torch.set_num_threads(1)
-        from lrcr_ros.pipeline import StereoPipeline
-
-        expected = StereoPipeline.from_model(str(tiny), threads=1)(*pair, channel_order="rgb")
-        assert_disparity_reply(msg, expected.disparity)
+        msg = tester.reply_to(tester.send(pair, 300), timeout=60)
+        assert_disparity_reply(msg, pipe(*pair, channel_order="rgb").disparity)
         assert node.alive()
-    finally:
-        node.stop()
-        tester.close()
-        print(node.log())

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from ros_harness import NodeProcess, Tester, motorcycle_pair, rss_kib, stereo_msgs_for, write_tiny_preset
+from ros_harness import rss_kib, running_node
 
 DOMAIN_ID = 44
 H, W = 240, 320
@@ -18,23 +18,10 @@ FLOOD_SECONDS = float(os.environ.get("LRCR_FLOOD_SECONDS", "6"))
 
 
 @pytest.fixture(scope="module")
-def tester():
-    t = Tester(DOMAIN_ID)
-    yield t
-    t.close()
-
-
-@pytest.fixture(scope="module")
-def node(tmp_path_factory, tester):
-    folder = tmp_path_factory.mktemp("flood")
-    params = {"model": str(write_tiny_preset(folder)), "threads": 1, "diagnostics_period": 0.25}
-    proc = NodeProcess(folder, params, DOMAIN_ID)
-    try:
-        tester.wait_ready(proc)
+def node(tmp_path_factory, tiny, tester):
+    params = {"model": str(tiny), "threads": 1, "diagnostics_period": 0.25}
+    with running_node(tester, tmp_path_factory.mktemp("flood"), params, DOMAIN_ID, log_chars=3000) as proc:
         yield proc
-    finally:
-        proc.stop()
-        print(proc.log()[-3000:])
 
 
 def counters(diag: dict[str, str]) -> dict[str, int]:
@@ -42,13 +29,10 @@ def counters(diag: dict[str, str]) -> dict[str, int]:
     return {k: int(diag[k]) for k in keys}
 
 
-def test_flood_keeps_memory_flat_and_answers_newest(node, tester):
-    pair = motorcycle_pair(H, W)
+def test_flood_keeps_memory_flat_and_answers_newest(node, tester, pair):
     # warm up: a few pairs one at a time give the node's steady-state memory and its inference time
     for sec in range(10, 15):
-        left, right, infos = stereo_msgs_for(*pair, sec)
-        tester.publish(left, right, infos)
-        tester.reply_to(sec * 1_000_000_000, timeout=60)
+        tester.reply_to(tester.send(pair, sec), timeout=60)
     tester.wait_for(lambda: tester.diagnostics and int(tester.diagnostics[-1]["pairs_published"]) >= 5, 10,
                     "warm-up diagnostics")
     infer_s = float(tester.latest_diagnostics()["latency_ms_mean"]) / 1000.0
@@ -69,8 +53,7 @@ def test_flood_keeps_memory_flat_and_answers_newest(node, tester):
     sent = 0
     sec = 1000
     while time.monotonic() - t0 < FLOOD_SECONDS:
-        left, right, infos = stereo_msgs_for(*pair, sec)
-        tester.publish(left, right, infos)
+        tester.send(pair, sec)
         sent += 1
         sec += 1
         time.sleep(max(0.0, t0 + sent * period - time.monotonic()))

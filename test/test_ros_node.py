@@ -3,25 +3,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
-from ros_harness import (BASELINE, FOCAL, FRAME_LEFT, FRAME_RIGHT, NodeProcess, Tester, assert_disparity_reply,
-                         disparity_array, motorcycle_pair, stereo_msgs_for, valid_disparity, write_tiny_preset)
+from ros_harness import (BASELINE, FOCAL, FRAME_LEFT, FRAME_RIGHT, Tester, assert_disparity_close,
+                         assert_disparity_reply, disparity_array, gray, running_node)
 
 DOMAIN_ID = 40
 H, W = 120, 160
-
-
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    return write_tiny_preset(tmp_path_factory.mktemp("preset"))
-
-
-@pytest.fixture(scope="module")
-def tester():
-    t = Tester(DOMAIN_ID)
-    yield t
-    t.close()
 
 
 @pytest.fixture(scope="module")
@@ -29,37 +16,18 @@ def node(tmp_path_factory, tiny, tester):
     params = {"model": str(tiny), "threads": 1, "diagnostics_period": 0.2,
               "publish": {"attention": True, "right": True, "depth": True, "points2": True},
               "points2_attention_threshold": 0.5}
-    proc = NodeProcess(tmp_path_factory.mktemp("node"), params, DOMAIN_ID)
-    try:
-        tester.wait_ready(proc)
+    with running_node(tester, tmp_path_factory.mktemp("node"), params, DOMAIN_ID) as proc:
         yield proc
-    finally:
-        code = proc.stop()
-        print(proc.log())
-        assert code in (0, -15), f"stereo_node exited with {code}"
+    assert proc.proc.returncode in (0, -15), f"stereo_node exited with {proc.proc.returncode}"
 
 
 @pytest.fixture(scope="module")
-def pair():
-    return motorcycle_pair(H, W)
-
-
-@pytest.fixture(scope="module")
-def expected(tiny, pair):
-    torch.set_num_threads(1)
-    from lrcr_ros.pipeline import StereoPipeline
-
-    return StereoPipeline.from_model(str(tiny), threads=1)(pair[0], pair[1], channel_order="rgb")
-
-
-def send(tester, pair, sec, **kw):
-    left, right, infos = stereo_msgs_for(pair[0], pair[1], sec, **kw)
-    tester.publish(left, right, infos)
-    return sec * 1_000_000_000
+def expected(pipe, pair):
+    return pipe(pair[0], pair[1], channel_order="rgb")
 
 
 def test_disparity_matches_pipeline(node, tester, pair, expected):
-    stamp_ns = send(tester, pair, 100)
+    stamp_ns = tester.send(pair, 100)
     msg = tester.reply_to(stamp_ns)
     assert msg.header.stamp.sec == 100 and msg.header.stamp.nanosec == 0
     assert_disparity_reply(msg, expected.disparity)
@@ -82,7 +50,7 @@ def test_optional_outputs_consistent_with_disparity(node, tester, pair, expected
     # leave out the quarter of the points with the highest attention (a live parameter)
     threshold = float(np.quantile(expected.attention[expected.disparity > 0], 0.75))
     assert tester.set_parameters("/stereo_node", {"points2_attention_threshold": threshold})[0].successful
-    stamp_ns = send(tester, pair, 101)
+    stamp_ns = tester.send(pair, 101)
     disp = disparity_array(tester.reply_to(stamp_ns))
     att = disparity_array(tester.reply_to(stamp_ns, "attention"))
 
@@ -105,12 +73,11 @@ def test_optional_outputs_consistent_with_disparity(node, tester, pair, expected
     np.testing.assert_allclose(cloud[:, 2], z, rtol=1e-5)
     np.testing.assert_allclose(cloud[:, 0], (u - cx) * z / FOCAL, rtol=1e-4, atol=1e-6)
     np.testing.assert_allclose(cloud[:, 1], (v - cy) * z / FOCAL, rtol=1e-4, atol=1e-6)
-    gray = pair[0].astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
-    np.testing.assert_allclose(cloud[:, 3], gray[keep], atol=1e-3)
+    np.testing.assert_allclose(cloud[:, 3], gray(pair[0])[keep], atol=1e-3)
 
     right = tester.reply_to(stamp_ns, "right/disparity")
     assert right.header.frame_id == FRAME_RIGHT and right.f == pytest.approx(FOCAL)
-    np.testing.assert_allclose(disparity_array(right), valid_disparity(expected.disparity_right), atol=1e-4)
+    assert_disparity_close(disparity_array(right), expected.disparity_right)
     assert right.valid_window.x_offset + right.valid_window.width <= W - right.max_disparity
     att_r = disparity_array(tester.reply_to(stamp_ns, "right/attention"))
     np.testing.assert_allclose(att_r, expected.attention_right, atol=1e-5)
@@ -119,14 +86,14 @@ def test_optional_outputs_consistent_with_disparity(node, tester, pair, expected
 def test_live_parameters_change_postprocessing(node, tester, tiny, pair):
     results = tester.set_parameters("/stereo_node", {"postprocess.median": False})
     assert results[0].successful, results[0].reason
-    stamp_ns = send(tester, pair, 102)
+    stamp_ns = tester.send(pair, 102)
     disp = disparity_array(tester.reply_to(stamp_ns))
     from lrcr_ros.pipeline import StereoPipeline
 
     pipe = StereoPipeline.from_model(str(tiny), threads=1)
     pipe.set_postprocess(median=False)
     unfiltered = pipe(pair[0], pair[1], channel_order="rgb", right_view=False).disparity
-    np.testing.assert_allclose(disp, valid_disparity(unfiltered), atol=1e-4)
+    assert_disparity_close(disp, unfiltered)
     pipe.set_postprocess(median=True)
     filtered = pipe(pair[0], pair[1], channel_order="rgb", right_view=False).disparity
     assert np.abs(filtered - unfiltered).max() > 0.5  # the switch visibly changed the output
@@ -137,8 +104,8 @@ def test_live_parameters_change_postprocessing(node, tester, tiny, pair):
     assert not read_only[0].successful
     restored = tester.set_parameters("/stereo_node", {"postprocess.median": True, "steps": 3})
     assert all(r.successful for r in restored)
-    stamp_ns = send(tester, pair, 103)
-    np.testing.assert_allclose(disparity_array(tester.reply_to(stamp_ns)), valid_disparity(filtered), atol=1e-4)
+    stamp_ns = tester.send(pair, 103)
+    assert_disparity_close(disparity_array(tester.reply_to(stamp_ns)), filtered)
     assert tester.wait_for(lambda: tester.diagnostics and tester.diagnostics[-1].get("steps") == "3", 10,
                            "steps=3 in diagnostics")
     assert node.alive()
@@ -161,20 +128,17 @@ def test_live_steps_reach_a_learned_model(tmp_path_factory, lrcr_checkpoint, pai
     by_steps = {n: pipe(pair[0], pair[1], channel_order="rgb", right_view=False, steps=n) for n in (1, 2)}
     assert np.abs(by_steps[1].disparity - by_steps[2].disparity).max() > 1e-4
     tester = Tester(domain)
-    proc = NodeProcess(tmp_path_factory.mktemp("lrcr_node"), {"model": str(lrcr_checkpoint), "threads": 1,
-                                                               "diagnostics_period": 0.2}, domain)
     try:
-        tester.wait_ready(proc)
-        for sec, steps in ((200, None), (201, 1), (202, 2)):
-            if steps is not None:
-                assert tester.set_parameters("/stereo_node", {"steps": steps})[0].successful
-            msg = tester.reply_to(send(tester, pair, sec), timeout=60)
-            assert msg.delta_d == pytest.approx(1.0 / 16.0) and msg.max_disparity == pytest.approx(30.0)
-            want = by_steps[steps or 2]  # the checkpoint's own default is 2 steps
-            np.testing.assert_allclose(disparity_array(msg), valid_disparity(want.disparity), atol=1e-5)
-            att = disparity_array(tester.reply_to(msg.header.stamp.sec * 1_000_000_000, "attention"))
-            np.testing.assert_allclose(att, want.attention, atol=1e-6)
+        with running_node(tester, tmp_path_factory.mktemp("lrcr_node"),
+                          {"model": str(lrcr_checkpoint), "threads": 1, "diagnostics_period": 0.2}, domain):
+            for sec, steps in ((200, None), (201, 1), (202, 2)):
+                if steps is not None:
+                    assert tester.set_parameters("/stereo_node", {"steps": steps})[0].successful
+                msg = tester.reply_to(tester.send(pair, sec), timeout=60)
+                assert msg.delta_d == pytest.approx(1.0 / 16.0) and msg.max_disparity == pytest.approx(30.0)
+                want = by_steps[steps or 2]  # the checkpoint's own default is 2 steps
+                assert_disparity_close(disparity_array(msg), want.disparity, atol=1e-5)
+                att = disparity_array(tester.reply_to(msg.header.stamp.sec * 1_000_000_000, "attention"))
+                np.testing.assert_allclose(att, want.attention, atol=1e-6)
     finally:
-        proc.stop()
         tester.close()
-        print(proc.log())

@@ -3,14 +3,14 @@ publishers are replaced by recorders. Covers input_scale, approximate sync and t
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 
 import cv2
-import numpy as np
 import pytest
 import torch
 
-from ros_harness import (FOCAL, FRAME_LEFT, FRAME_RIGHT, camera_infos, disparity_array, image_msg,
-                         motorcycle_pair, stamp, write_tiny_preset)
+from ros_harness import (FOCAL, FRAME_LEFT, FRAME_RIGHT, assert_disparity_close, camera_infos, disparity_array,
+                         image_msg, stamp)
 
 DOMAIN_ID = 48
 H, W = 96, 128
@@ -35,22 +35,23 @@ def context():
     ctx.try_shutdown()
 
 
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    return write_tiny_preset(tmp_path_factory.mktemp("preset"))
-
-
-def make_node(context, **params):
+@contextmanager
+def node_with(context, **params):
+    """A StereoNode with these parameter overrides whose disparity, attention and depth publishers are
+    recorders; destroyed on exit."""
     from rclpy.parameter import Parameter
 
     from lrcr_ros.ros.node import _build_node_class
 
     node = _build_node_class()(context=context, parameter_overrides=[Parameter(k, value=v)
                                                                     for k, v in params.items()])
-    for name in ("pub_disparity", "pub_attention", "pub_depth"):
-        if getattr(node, name) is not None:
-            setattr(node, name, Recorder(name))
-    return node
+    try:
+        for name in ("pub_disparity", "pub_attention", "pub_depth"):
+            if getattr(node, name) is not None:
+                setattr(node, name, Recorder(name))
+        yield node
+    finally:
+        node.destroy_node()
 
 
 def wait_idle(node, timeout: float = 30.0) -> None:
@@ -69,13 +70,11 @@ def feed(node, pair, st, with_info=True, right_stamp=None):
     node._received("right_image", image_msg(pair[1], "rgb8", right_stamp or st, FRAME_RIGHT))
 
 
-def test_input_scale_downscales_inference_and_restores_the_size(context, tiny):
+def test_input_scale_downscales_inference_and_restores_the_size(context, tiny, pair):
     torch.set_num_threads(1)
     from lrcr_ros.pipeline import StereoPipeline, to_gray
 
-    pair = motorcycle_pair(H, W)
-    node = make_node(context, model=str(tiny), threads=1, input_scale=0.5, **{"publish.depth": True})
-    try:
+    with node_with(context, model=str(tiny), threads=1, input_scale=0.5, **{"publish.depth": True}) as node:
         feed(node, pair, stamp(5))
         wait_idle(node)
         (msg,) = node.pub_disparity.messages
@@ -84,20 +83,16 @@ def test_input_scale_downscales_inference_and_restores_the_size(context, tiny):
         small = [cv2.resize(to_gray(img, "rgb"), (W // 2, H // 2), interpolation=cv2.INTER_AREA) for img in pair]
         ref = StereoPipeline.from_model(str(tiny), threads=1)(*small, channel_order="gray", right_view=False)
         want = cv2.resize(ref.disparity, (W, H), interpolation=cv2.INTER_LINEAR) * 2.0
-        np.testing.assert_allclose(disp, np.where(want >= 0, want, -1.0), atol=1e-3)
+        assert_disparity_close(disp, want, atol=1e-3)
         # 8 levels at a quarter of the input resolution: 0..7 working pixels = 0..28 input pixels
         assert (msg.max_disparity, msg.delta_d, msg.f) == (28.0, 0.125, FOCAL)
         (depth,) = node.pub_depth.messages
         assert disparity_array(depth).shape == (H, W)
-    finally:
-        node.destroy_node()
 
 
-def test_approximate_sync_pairs_close_stamps_only(context, tiny):
-    pair = motorcycle_pair(H, W)
-    node = make_node(context, model=str(tiny), threads=1, approximate_sync=True,
-                     approximate_sync_tolerance_seconds=0.01)
-    try:
+def test_approximate_sync_pairs_close_stamps_only(context, tiny, pair):
+    with node_with(context, model=str(tiny), threads=1, approximate_sync=True,
+                   approximate_sync_tolerance_seconds=0.01) as node:
         feed(node, pair, stamp(7, 0), with_info=False, right_stamp=stamp(7, 4_000_000))  # 4 ms apart: a set
         wait_idle(node)
         feed(node, pair, stamp(8, 0), with_info=False, right_stamp=stamp(8, 30_000_000))  # 30 ms: no set
@@ -105,14 +100,10 @@ def test_approximate_sync_pairs_close_stamps_only(context, tiny):
         assert [m.header.stamp.sec for m in node.pub_disparity.messages] == [7]
         assert node.pub_disparity.messages[0].header.frame_id == FRAME_LEFT
         assert (node.pub_disparity.messages[0].f, node.pub_disparity.messages[0].t) == (0.0, 0.0)
-    finally:
-        node.destroy_node()
 
 
-def test_exact_sync_and_bounded_hand_off(context, tiny):
-    pair = motorcycle_pair(H, W)
-    node = make_node(context, model=str(tiny), threads=1, queue_size=2)
-    try:
+def test_exact_sync_and_bounded_hand_off(context, tiny, pair):
+    with node_with(context, model=str(tiny), threads=1, queue_size=2) as node:
         feed(node, pair, stamp(1, 0), right_stamp=stamp(1, 1))  # 1 ns apart: no exact set
         # a burst: sets arrive faster than the worker runs; only the one in progress and the newest survive
         for sec in range(10, 20):
@@ -123,5 +114,3 @@ def test_exact_sync_and_bounded_hand_off(context, tiny):
         assert node.worker.dropped == 10 - len(published)
         assert len(published) <= 3
         assert max(node.sync.pending().values()) <= 2
-    finally:
-        node.destroy_node()
