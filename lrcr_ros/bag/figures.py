@@ -32,6 +32,14 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, path: Path) -> Path:
+    """Write ``fig`` as a PNG at ``path`` and release it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _display_rgb(img: np.ndarray, channel_order: str) -> np.ndarray:
     x = np.asarray(img)
     if x.ndim == 3 and x.shape[2] >= 3:
@@ -95,10 +103,7 @@ def montage(frames: list[FigureFrame], path: Path, max_disparity: float) -> Path
             ax.set_title(name, fontsize=8)
         row[0].text(-0.04, 0.5, f.title or f"frame {f.index}", rotation=90, ha="right", va="center",
                     transform=row[0].transAxes, fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def error_per_frame(indices: list[int], series: dict[str, list[float]], metric: str, path: Path) -> Path:
@@ -111,7 +116,4 @@ def error_per_frame(indices: list[int], series: dict[str, list[float]], metric: 
     ax.set_ylabel({"bad2": "> 2 px (%)", "epe": "EPE (px)", "bad3": "> 3 px (%)"}.get(metric, metric))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
