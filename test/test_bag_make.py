@@ -13,6 +13,8 @@ from lrcr_ros.bag.make import frame_messages, topic_names, write_bag
 from lrcr_ros.bag.sources import MOTORCYCLE_CAMERA, SourceFrame, camera_from_calibration
 from lrcr_ros.cli import run_command
 from lrcr_ros.errors import InputError
+from lrcr_ros.ros.disparity_fields import StereoCalibration
+from lrcr_ros.ros.image_codec import decode_image_message
 
 H, W = 120, 160
 START = 1_700_000_000.0
@@ -56,8 +58,8 @@ def test_bag_read_back_with_rosbags(tmp_path: Path, storage: str, suffix: str) -
         right = got[names["right"]][i][1]
         assert (left.height, left.width, left.encoding, left.step) == (H, W, "rgb8", 3 * W)
         assert left.header.frame_id == M.LEFT_FRAME and right.header.frame_id == M.RIGHT_FRAME
-        np.testing.assert_array_equal(M.decode_image_message(left).pixels, frame.left)
-        np.testing.assert_array_equal(M.decode_image_message(right).pixels, frame.right)
+        np.testing.assert_array_equal(decode_image_message(left).pixels, frame.left)
+        np.testing.assert_array_equal(decode_image_message(right).pixels, frame.right)
         gt_msg = got[names["gt"]][i][1]
         gt, valid = M.decode_ground_truth(gt_msg, M.DISPARITY)
         np.testing.assert_array_equal(valid, frame.valid)
@@ -70,7 +72,7 @@ def test_bag_read_back_with_rosbags(tmp_path: Path, storage: str, suffix: str) -
         np.testing.assert_allclose(ri.p, [cal.fx, 0, cal.cx + cal.doffs, -cal.fx * cal.baseline,
                                           0, cal.fx, cal.cy, 0, 0, 0, 1, 0])
         np.testing.assert_allclose(li.k, [cal.fx, 0, cal.cx, 0, cal.fx, cal.cy, 0, 0, 1])
-        calib = M.calibration_from_infos(li, ri)
+        calib = StereoCalibration.from_infos(li, ri)
         assert calib.f == pytest.approx(cal.fx) and calib.t == pytest.approx(cal.baseline)
 
 
@@ -124,7 +126,7 @@ def test_pairs_source_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert [M.stamp_ns(m.header) for _, m in got["/left/image_rect"]] == [int(START * 1e9) + k * 500_000_000
                                                                            for k in range(3)]
     left0 = cv2.cvtColor(cv2.imread(str(tmp_path / "000_left.png")), cv2.COLOR_BGR2RGB)
-    np.testing.assert_array_equal(M.decode_image_message(got["/left/image_rect"][0][1]).pixels, left0)
+    np.testing.assert_array_equal(decode_image_message(got["/left/image_rect"][0][1]).pixels, left0)
     # an existing output is never replaced without --overwrite
     before = (bag / "metadata.yaml").read_bytes()
     assert run_command("make_bag", argv) == 2
@@ -189,7 +191,7 @@ def test_kitti_and_middlebury_folders(tmp_path: Path) -> None:
     got = read_back(tmp_path / "kb")
     assert len(got["/left/image_rect"]) == 2
     ri = got["/right/camera_info"][0][1]
-    assert M.calibration_from_infos(None, ri).t == pytest.approx((44.86 + 339.5) / 721.5)
+    assert StereoCalibration.from_infos(None, ri).t == pytest.approx((44.86 + 339.5) / 721.5)
     disp, valid = M.decode_ground_truth(got["/gt/disparity"][1][1], M.DISPARITY)
     np.testing.assert_array_equal(valid, gt > 0)
     np.testing.assert_allclose(disp[valid], gt[gt > 0], atol=1 / 256)

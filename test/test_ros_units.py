@@ -252,9 +252,9 @@ def test_messages_round_trip():
     right.p = [500.0, 0.0, 320.0, -500.0 * 0.2, 0.0, 500.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0]
     left = CameraInfo()
     left.p = [500.0, 0.0, 318.0, 0.0, 0.0, 500.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0]
-    calib = messages.calibration(left, right)
+    calib = StereoCalibration.from_infos(left, right)
     assert (calib.f, calib.t, calib.cx, calib.cx_right) == (500.0, pytest.approx(0.2), 318.0, 320.0)
-    assert messages.calibration(left, None) == StereoCalibration(0.0, 0.0)
+    assert StereoCalibration.from_infos(left, None) == StereoCalibration(0.0, 0.0)
 
     msg = messages.disparity_image(DisparityOutput("cam", values, calib.f, calib.t, 0.0, 63.0, 0.0625,
                                                    valid_window(3, 4, 1, border=0)), header)

@@ -21,8 +21,9 @@ import numpy as np
 
 from ..errors import InputError
 from ..ros.disparity_fields import StereoCalibration, ValidWindow, invalid_value
-from ..ros.image_codec import DecodedImage, decode_image, encode_image
+from ..ros.image_codec import encode_image
 from ..ros.outputs import DisparityOutput, ImageOutput, Output
+from ..ros.sync import stamp_to_ns
 
 IMAGE = "sensor_msgs/msg/Image"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
@@ -67,7 +68,7 @@ def header(stamp_ns: int, frame_id: str) -> Any:
 
 def stamp_ns(hdr: Any) -> int:
     """Nanoseconds since the epoch of a Header (rosbags or rclpy message)."""
-    return int(hdr.stamp.sec) * 1_000_000_000 + int(hdr.stamp.nanosec)
+    return stamp_to_ns(hdr.stamp)
 
 
 def image_encoding_for(pixels: np.ndarray) -> str:
@@ -197,11 +198,6 @@ def gt_disparity_message(disparity: np.ndarray, valid: np.ndarray, stamp: int, f
 
 
 # -- decoders ------------------------------------------------------------------------------------------------
-def decode_image_message(msg: Any) -> DecodedImage:
-    """Pixels of a sensor_msgs/Image (any supported encoding, padding and endianness)."""
-    return decode_image(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.is_bigendian, msg.data)
-
-
 def decode_float_image(msg: Any) -> np.ndarray:
     """A 32FC1 Image as float32 (H, W), non-finite values kept (ground truth marks unknown pixels with them)."""
     if msg.encoding not in ("32FC1",):
@@ -232,11 +228,3 @@ def decode_ground_truth(msg: Any, msgtype: str) -> tuple[np.ndarray, np.ndarray]
     d = decode_float_image(msg)
     valid = np.isfinite(d) & (d > 0)
     return np.where(valid, d, 0.0).astype(np.float32), valid
-
-
-def calibration_from_infos(left_info: Any | None, right_info: Any | None) -> StereoCalibration:
-    """The node's calibration from two CameraInfo messages (either may be missing: f = t = 0)."""
-    p_left = list(left_info.p) if left_info is not None else None
-    p_right = list(right_info.p) if right_info is not None else None
-    return StereoCalibration.from_projections(p_left, p_right)
-

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..ros.disparity_fields import StereoCalibration
+from ..ros.image_codec import decode_image_message
 from . import messages as M
 from .source import BagSource
 
@@ -269,12 +270,12 @@ def _make_frame(index: int, stamp: int, entry: dict[str, Any], plan: FramePlan, 
     left_msg, right_msg = entry["left"], entry["right"]
     li = infos["left_info"].get(plan.left_info_stamp.get(stamp, -1))
     ri = infos["right_info"].get(plan.right_info_stamp.get(stamp, -1))
-    calib = M.calibration_from_infos(li, ri)
+    calib = StereoCalibration.from_infos(li, ri)
     frame = Frame(index, stamp, np.zeros((0, 0), np.uint8), np.zeros((0, 0), np.uint8), "gray",
                   left_msg.header.frame_id, right_msg.header.frame_id, calib)
     try:
-        left = M.decode_image_message(left_msg)
-        right = M.decode_image_message(right_msg)
+        left = decode_image_message(left_msg)
+        right = decode_image_message(right_msg)
     except InputError as exc:
         frame.error = str(exc)
         return frame

@@ -7,6 +7,7 @@ them as ``min_disparity - 1``, never NaN), so its point_cloud node drops them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -34,6 +35,13 @@ class StereoCalibration:
         pr = [float(v) for v in p_right]
         pl = [float(v) for v in p_left] if p_left is not None and len(p_left) == 12 else pr
         return StereoCalibration(f=pr[0], t=-pr[3] / pr[0], cx=pl[2], cy=pl[6], cx_right=pr[2])
+
+    @staticmethod
+    def from_infos(left_info: Any | None, right_info: Any | None) -> "StereoCalibration":
+        """From the ``p`` arrays of two sensor_msgs/CameraInfo messages (rclpy or rosbags; either may be
+        missing: then f = t = 0 without the right one)."""
+        return StereoCalibration.from_projections(None if left_info is None else list(left_info.p),
+                                                  None if right_info is None else list(right_info.p))
 
 
 @dataclass(frozen=True)

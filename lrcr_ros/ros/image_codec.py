@@ -5,6 +5,7 @@ Used by the node (rclpy messages) and the bag tools (rosbags messages) alike, so
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -69,6 +70,12 @@ def decode_image(encoding: str, height: int, width: int, step: int, is_bigendian
     if dtype.kind == "f" and not np.isfinite(pixels).all():
         raise ImageError("non_finite", "float image has non-finite (NaN or inf) pixels")
     return DecodedImage(pixels, order)
+
+
+def decode_image_message(msg: Any) -> DecodedImage:
+    """Decode a sensor_msgs/Image of any message library (rclpy or rosbags): its encoding, height, width,
+    step, is_bigendian and data fields."""
+    return decode_image(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.is_bigendian, msg.data)
 
 
 def encode_image(pixels: np.ndarray, encoding: str) -> tuple[int, int, int, bytes]:

@@ -6,20 +6,14 @@ The values come from :mod:`lrcr_ros.ros.outputs` (:func:`output_message` convert
 from __future__ import annotations
 
 import numpy as np
-from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
+from sensor_msgs.msg import Image, PointCloud2, PointField
 from std_msgs.msg import Header
 from stereo_msgs.msg import DisparityImage
 
-from .disparity_fields import StereoCalibration
-from .image_codec import DecodedImage, decode_image, encode_image
+from .image_codec import decode_image_message, encode_image
 from .outputs import CloudOutput, DisparityOutput, ImageOutput, Output
 
 POINT_FIELDS = ("x", "y", "z", "intensity")
-
-
-def decode(msg: Image) -> DecodedImage:
-    """A sensor_msgs/Image as pixels (raises :class:`~lrcr_ros.ros.image_codec.ImageError`)."""
-    return decode_image(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.is_bigendian, msg.data)
 
 
 def copy_header(header: Header, frame_id: str | None = None) -> Header:
@@ -38,7 +32,7 @@ def float_image(pixels: np.ndarray, header: Header) -> Image:
 
 def image_pixels(msg: Image) -> np.ndarray:
     """The pixels of a received Image (any supported encoding)."""
-    return decode(msg).pixels
+    return decode_image_message(msg).pixels
 
 
 def disparity_image(out: DisparityOutput, header: Header) -> DisparityImage:
@@ -64,12 +58,6 @@ def output_message(out: Output, stamped: Header) -> DisparityImage | Image | Poi
     if isinstance(out, CloudOutput):
         return point_cloud(out.xyz, out.intensity, header)
     raise TypeError(f"not an output: {type(out).__name__}")
-
-
-def calibration(left: CameraInfo | None, right: CameraInfo | None) -> StereoCalibration:
-    """f, baseline and principal points from the two camera_info messages (f = t = 0 without the right one)."""
-    return StereoCalibration.from_projections(None if left is None else list(left.p),
-                                              None if right is None else list(right.p))
 
 
 def point_cloud(xyz: np.ndarray, intensity: np.ndarray, header: Header) -> PointCloud2:

@@ -71,7 +71,8 @@ def _build_node_class():
     from ..pipeline import StereoPipeline, to_gray
     from . import messages
     from .diagnostics import NodeStats, Throttle, diagnostic_array, status_level
-    from .image_codec import ImageError
+    from .disparity_fields import StereoCalibration
+    from .image_codec import ImageError, decode_image_message
     from .outputs import FrameIds, OutputSelection, PipelineFacts, build_outputs
     from .params import STATIC_PARAMS, declare, live_params
     from .sync import StereoSynchronizer, stamp_to_ns
@@ -246,7 +247,7 @@ def _build_node_class():
             decoded = {}
             for side, msg in (("left", pair.left), ("right", pair.right)):
                 try:
-                    decoded[side] = messages.decode(msg)
+                    decoded[side] = decode_image_message(msg)
                 except ImageError as exc:
                     self._bad_input(exc.kind, f"{side} image on {topics[side + '_image']}: {exc}")
                     return
@@ -280,7 +281,7 @@ def _build_node_class():
 
         def _publish(self, pair: StereoSet, result: Any, gray_left: np.ndarray, h: int, w: int,
                      live: dict[str, Any]) -> None:
-            calib = messages.calibration(pair.left_info, pair.right_info)
+            calib = StereoCalibration.from_infos(pair.left_info, pair.right_info)
             if not calib.valid:
                 self._warn_once("no_camera_info", "no usable camera_info (right P matrix) with the images: "
                                 "publishing disparity with f = t = 0; depth and points2 need camera_info")
