@@ -29,6 +29,8 @@
     # steps: 4
     # postprocess:
     #   subpixel: true
+    #   lr_check: false
+    #   lr_threshold: 1.0
     #   median: true
     #   bilateral: true
     points2_attention_threshold: 0.5

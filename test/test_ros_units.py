@@ -193,9 +193,14 @@ def test_param_specs_check_ranges_and_choices():
     assert "one of" in specs["input_qos"].check("best_effort")
     assert specs["queue_size"].check(0) is not None and specs["queue_size"].check(100) is None
     assert specs["input_scale"].check(1.5) is not None
-    live = {s.name: s for s in live_params(4, {"subpixel": True, "median": False, "bilateral": True})}
+    from lrcr_ros.model.postprocess import PostProcessConfig
+
+    pp = PostProcessConfig(median=False, lr_check=True, lr_threshold=2.0).to_dict()
+    live = {s.name: s for s in live_params(4, pp)}
     assert live["steps"].default == 4 and live["steps"].live
     assert live["postprocess.median"].default is False
+    assert live["postprocess.lr_check"].default is True and live["postprocess.lr_threshold"].default == 2.0
+    assert live["postprocess.lr_threshold"].check(0.0) is not None
     assert not any(s.live for s in STATIC_PARAMS)
     assert len({s.name for s in STATIC_PARAMS} | set(live)) == len(STATIC_PARAMS) + len(live)
 

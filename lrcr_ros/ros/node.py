@@ -178,6 +178,8 @@ def _build_node_class():
             if dirty:
                 self.pipeline.set_steps(int(live["steps"]))
                 self.pipeline.set_postprocess(subpixel=bool(live["postprocess.subpixel"]),
+                                              lr_check=bool(live["postprocess.lr_check"]),
+                                              lr_threshold=float(live["postprocess.lr_threshold"]),
                                               median=bool(live["postprocess.median"]),
                                               bilateral=bool(live["postprocess.bilateral"]))
             return live

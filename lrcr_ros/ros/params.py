@@ -71,6 +71,11 @@ def live_params(steps: int, postprocess: dict[str, Any]) -> tuple[ParamSpec, ...
                   "WTA model)", live=True, int_range=(1, 32)),
         ParamSpec("postprocess.subpixel", bool(postprocess["subpixel"]), "parabola sub-pixel read-out",
                   live=True),
+        ParamSpec("postprocess.lr_check", bool(postprocess["lr_check"]), "left-right consistency check, "
+                  "inconsistent pixels refilled from the background side", live=True),
+        ParamSpec("postprocess.lr_threshold", float(postprocess["lr_threshold"]), "largest left-right "
+                  "difference (working-resolution px) a consistent pixel may have", live=True,
+                  float_range=(0.1, 16.0)),
         ParamSpec("postprocess.median", bool(postprocess["median"]), "5x5 median filter", live=True),
         ParamSpec("postprocess.bilateral", bool(postprocess["bilateral"]), "joint bilateral filter guided by the "
                   "image", live=True),
