@@ -33,20 +33,29 @@ class SGMConfig:
 
 
 def _aggregate_rows(cost: Tensor, p1: float, p2: Tensor) -> Tensor:
-    """One left-to-right pass over (N, D, W) scanlines; ``p2`` is (N, W) (penalty for entering column x)."""
+    """One left-to-right pass over (N, D, W) scanlines; ``p2`` is (N, W) (penalty for entering column x).
+
+    Works on a (W, N, D) copy so that every column is one contiguous block, and updates in place into
+    preallocated buffers: the loop runs W small steps, so per-step overhead is what costs.
+    """
     n, dnum, w = cost.shape
-    out = torch.empty_like(cost)
-    prev = cost[:, :, 0]
-    out[:, :, 0] = prev
-    inf = cost.new_full((n, 1), float("inf"))
+    cols = cost.permute(2, 0, 1).contiguous()  # (W, N, D)
+    pen = p2.t().contiguous().unsqueeze(-1)  # (W, N, 1)
+    out = torch.empty_like(cols)
+    out[0] = cols[0]
+    shifted = cols.new_full((n, dnum + 2), float("inf"))  # prev padded by inf on both sides
+    best = torch.empty((n, dnum), dtype=cols.dtype, device=cols.device)
     for x in range(1, w):
+        prev = out[x - 1]
         prev_min = prev.min(dim=1, keepdim=True).values
-        up = torch.cat([prev[:, 1:], inf], 1)
-        down = torch.cat([inf, prev[:, :-1]], 1)
-        best = torch.minimum(torch.minimum(prev, torch.minimum(up, down) + p1), prev_min + p2[:, x: x + 1])
-        prev = cost[:, :, x] + best - prev_min
-        out[:, :, x] = prev
-    return out
+        shifted[:, 1:-1] = prev
+        torch.minimum(shifted[:, :-2], shifted[:, 2:], out=best)  # L(d-1), L(d+1)
+        best.add_(p1)
+        torch.minimum(best, prev, out=best)
+        torch.minimum(best, prev_min + pen[x], out=best)
+        torch.add(cols[x], best, out=out[x])
+        out[x].sub_(prev_min)
+    return out.permute(1, 2, 0)
 
 
 def _edge_penalty(guide: Tensor | None, p2: float, scale: float, axis: int) -> Tensor | None:
