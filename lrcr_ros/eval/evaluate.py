@@ -86,10 +86,47 @@ def evaluate_row(row: TableRow, frames: list, steps: int, mask: str, d1: bool
     return out, keep
 
 
+def preset_summary(benchmark_json: Path, results: list[ResultRow], frames: list, mask: str, d1: bool,
+                   out_dir: Path, size: str = "640x480") -> str:
+    """Every benchmarked preset's accuracy (on these frames) beside its latency and memory at ``size``:
+    ``presets.md`` and ``accuracy_latency.png``. Presets not among the table's rows are evaluated here."""
+    from .figures import plot_accuracy_latency
+
+    if not benchmark_json.is_file():
+        raise InputError(f"no such benchmark file: {benchmark_json}")
+    bench = json.loads(benchmark_json.read_text())
+    entries = {e["preset"]: e for e in bench.get("results", []) if e.get("size") == size and "median_ms" in e}
+    final = {}
+    for r in results:  # the last step of a recurrent row wins
+        final[r.model] = r.metrics
+    rows = []
+    for name, e in entries.items():
+        if name not in final:
+            final[name] = evaluate_row(TableRow(name, name), frames, 1, mask, d1)[0][-1].metrics
+        rows.append((name, e.get("description", ""), final[name], e["median_ms"], e.get("peak_mb")))
+    sgbm_ms = [e["sgbm_ms"] for e in entries.values() if e.get("sgbm_ms")]
+    lines = [f"## Presets: accuracy against latency ({size}, {bench.get('machine', {}).get('cpu', '?')}, "
+             f"{bench.get('machine', {}).get('threads', '?')} threads)", "",
+             "| preset | what | bad-2 % | EPE px | latency | peak memory |", "|---|---|---|---|---|---|"]
+    for name, desc, m, ms, mb in sorted(rows, key=lambda r: r[3]):
+        lines.append(f"| `{name}` | {desc} | {m['bad2']:.2f} | {m['epe']:.2f} | {ms / 1000:.2f} s | "
+                     f"{'' if mb is None else f'{mb:.0f} MB'} |")
+    if sgbm_ms and "sgbm" in final:
+        lines.append(f"| StereoSGBM | OpenCV, 3-way, block 5 | {final['sgbm']['bad2']:.2f} | "
+                     f"{final['sgbm']['epe']:.2f} | {min(sgbm_ms) / 1000:.3f} s | |")
+    text = "\n".join(lines) + "\n"
+    (out_dir / "presets.md").write_text(text)
+    pts = [(name, ms / 1000.0, m["bad2"]) for name, _, m, ms, _ in rows]
+    if sgbm_ms and "sgbm" in final:
+        pts.append(("StereoSGBM", min(sgbm_ms) / 1000.0, final["sgbm"]["bad2"]))
+    plot_accuracy_latency(pts, out_dir / "accuracy_latency.png", f"accuracy against latency, {size}")
+    return text
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from .figures import plot_accuracy_latency, plot_error_vs_step, plot_steps_figure
+    from .figures import plot_error_vs_step, plot_steps_figure
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -158,17 +195,8 @@ def run(args: argparse.Namespace) -> int:
                           s.max_disparity or max_disp, out_dir / "figure4_steps.png",
                           f"{fig_model} on {s.name or args.dataset}")
     if args.benchmark:
-        bench = json.loads(Path(args.benchmark).read_text())
-        lat = {e["preset"]: e["median_ms"] / 1000.0 for e in bench.get("results", [])
-               if e.get("size") == "640x480" and "preset" in e}
-        finals = {}
-        for r in results:
-            finals[r.model] = r.metrics["bad2"]  # the last step of a recurrent row wins
-        pts = [(m, lat[m], b) for m, b in finals.items() if m in lat]
-        if "sgbm" in finals and bench.get("sgbm_640x480_ms"):
-            pts.append(("sgbm", bench["sgbm_640x480_ms"] / 1000.0, finals["sgbm"]))
-        if pts:
-            plot_accuracy_latency(pts, out_dir / "accuracy_latency.png", "accuracy against latency")
+        presets_md = preset_summary(Path(args.benchmark), results, frames, args.mask, d1, out_dir)
+        md += "\n" + presets_md
     print(md)
     print(f"wrote {out_dir / 'table1.md'}, {out_dir / 'table1.json'} and figures in {out_dir}")
     return 0

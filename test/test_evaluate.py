@@ -1,0 +1,54 @@
+"""The evaluate command: Table 1 layout, per-step rows, JSON, figures and the preset summary."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from lrcr_ros.eval.evaluate import SYNTHETIC_TEST_SEED, load_frames
+from lrcr_ros.eval.metrics import pooled_metrics
+from lrcr_ros.pipeline import StereoPipeline
+
+
+def test_evaluate_synthetic_table_steps_and_summary(tmp_path: Path):
+    bench = tmp_path / "benchmark.json"
+    bench.write_text(json.dumps({"machine": {"cpu": "test cpu", "threads": 1}, "results": [
+        {"preset": "mccnn_wta", "size": "640x480", "median_ms": 1500.0, "peak_mb": 120.0, "sgbm_ms": 40.0,
+         "description": "raw WTA"},
+        {"preset": "fast", "size": "640x480", "median_ms": 900.0, "peak_mb": 90.0, "sgbm_ms": 40.0}]}))
+    out = tmp_path / "ev"
+    cmd = [sys.executable, "-m", "lrcr_ros", "evaluate", "--dataset", "synthetic", "--frames", "2",
+           "--synthetic-size", "64x128", "--rows", "mccnn_wta", "default", "--steps", "3", "--threads", "1",
+           "--benchmark", str(bench), "--output", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    table = json.loads((out / "table1.json").read_text())
+    labels = [(r["model"], r["step"]) for r in table["rows"]]
+    assert ("mccnn_wta", None) in labels and ("sgbm", None) in labels
+    if StereoPipeline.from_model("default").is_learned:
+        assert [s for m, s in labels if m == "default"] == [1, 2, 3]
+    # the WTA row equals the pipeline + metrics on the same held-out frames
+    frames = load_frames("synthetic", None, 2, "64x128")
+    assert frames[0].name == load_frames("synthetic", None, 1, "64x128")[0].name
+    pipe = StereoPipeline.from_model("mccnn_wta")
+    direct = pooled_metrics([(pipe(f.left, f.right).disparity, f.disparity, f.valid) for f in frames])
+    row = next(r for r in table["rows"] if r["model"] == "mccnn_wta")
+    assert np.isclose(row["bad2"], direct["bad2"]) and np.isclose(row["epe"], direct["epe"])
+    md = (out / "table1.md").read_text()
+    assert "| method | step |" in md and "all pixels with finite ground truth" in md
+    for fig in ("error_vs_step.png", "figure4_steps.png", "accuracy_latency.png"):
+        assert (out / fig).stat().st_size > 1000
+    presets = (out / "presets.md").read_text()
+    assert "`fast`" in presets and "`mccnn_wta`" in presets and "StereoSGBM" in presets
+    assert SYNTHETIC_TEST_SEED >= 10**9  # far from every training seed
+
+
+def test_unknown_dataset_root_is_one_clear_error(tmp_path: Path):
+    cmd = [sys.executable, "-m", "lrcr_ros", "evaluate", "--dataset", "kitti2015", "--root",
+           str(tmp_path / "nowhere"), "--output", str(tmp_path / "o")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "nowhere" in proc.stderr
