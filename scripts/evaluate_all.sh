@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
-# Regenerate the README's accuracy tables and figures from the committed weights, then the benchmark.
+# Regenerate the README's benchmark, accuracy tables and figures from the committed weights.
 #   bash scripts/evaluate_all.sh [OUT]        (default OUT=out)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 OUT=${1:-out}
-$PY -m lrcr_ros evaluate --dataset motorcycle --output "$OUT/evaluate/motorcycle"
-$PY -m lrcr_ros evaluate --dataset synthetic --frames 10 --synthetic-size 240x320 --output "$OUT/evaluate/synthetic"
 $PY -m lrcr_ros benchmark --presets default,fast,mccnn_wta,mccnn_sgm,lrcr_tiny --output "$OUT/benchmark"
-# accuracy against latency: the Motorcycle table joined with the benchmark's 640x480 latencies
-$PY -m lrcr_ros evaluate --dataset motorcycle --rows mccnn_wta mccnn_sgm default --output "$OUT/evaluate/latency" \
-    --benchmark "$OUT/benchmark/benchmark.json"
+# Table 1 on the real pair, with every benchmarked preset's accuracy beside its latency
+$PY -m lrcr_ros evaluate --dataset motorcycle --benchmark "$OUT/benchmark/benchmark.json" \
+    --output "$OUT/evaluate/motorcycle"
+# the same ordering on the held-out synthetic test split
+$PY -m lrcr_ros evaluate --dataset synthetic --frames 10 --synthetic-size 240x320 --output "$OUT/evaluate/synthetic"
