@@ -99,10 +99,10 @@ def train_cost_net(cfg: TrainConfig, progress: bool = True) -> Path:
             loss.backward()
             opt.step()
             iteration += 1
-            log.write({"iteration": iteration, "epoch": epoch + 1, "lr": cfg.lr, "loss": float(loss),
+            log.write({"iteration": iteration, "epoch": epoch + 1, "lr": cfg.lr, "loss": float(loss.detach()),
                        "seconds": time.perf_counter() - t0})
         if progress:
-            print(f"{cfg.name} epoch {epoch + 1}/{cfg.epochs}: loss {float(loss):.4f}", flush=True)
+            print(f"{cfg.name} epoch {epoch + 1}/{cfg.epochs}: loss {float(loss.detach()):.4f}", flush=True)
     out_preset = {**preset.to_dict(), "name": cfg.name, "method": "wta", "weights": None,
                   "cost_network": {**spec_d}}
     write_checkpoint(out_dir / "last.pt", out_preset, net.state_dict(), None,
