@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass, field
 import torch
 from torch import Tensor, nn
 
+from ..settings import from_mapping
 from .comparative import ComparativeBranch, consistency_error, induced_disparities
 from .convlstm import State, StackedConvLSTM
 from .disparity import local_soft_argmin, soft_argmin
@@ -57,11 +58,7 @@ class LRCRConfig:
 
     @staticmethod
     def from_dict(d: dict) -> "LRCRConfig":
-        fields = LRCRConfig.__dataclass_fields__
-        unknown = sorted(set(d) - set(fields))
-        if unknown:
-            raise ValueError(f"unknown LRCR settings: {', '.join(unknown)}")
-        return LRCRConfig(**d)
+        return from_mapping(LRCRConfig, d, "LRCR")
 
     def to_dict(self) -> dict:
         return asdict(self)

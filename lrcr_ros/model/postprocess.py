@@ -9,6 +9,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from ..settings import from_mapping
+
 
 @dataclass
 class PostProcessConfig:
@@ -31,10 +33,7 @@ class PostProcessConfig:
 
     @staticmethod
     def from_dict(d: dict) -> "PostProcessConfig":
-        unknown = sorted(set(d) - set(PostProcessConfig.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f"unknown post-processing settings: {', '.join(unknown)}")
-        return PostProcessConfig(**d)
+        return from_mapping(PostProcessConfig, d, "post-processing")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -13,6 +13,8 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import Tensor
 
+from ..settings import from_mapping
+
 
 @dataclass
 class SGMConfig:
@@ -23,10 +25,7 @@ class SGMConfig:
 
     @staticmethod
     def from_dict(d: dict) -> "SGMConfig":
-        unknown = sorted(set(d) - set(SGMConfig.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f"unknown aggregation settings: {', '.join(unknown)}")
-        return SGMConfig(**d)
+        return from_mapping(SGMConfig, d, "aggregation")
 
     def to_dict(self) -> dict:
         return asdict(self)
