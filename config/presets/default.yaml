@@ -1,10 +1,14 @@
-# Interim default until the trained LRCR lands (issue 3): pretrained MC-CNN fast costs, winner-takes-all,
-# sub-pixel enhancement, median and bilateral filtering, at full resolution.
+# The shipped default: the CPU LRCR of lrcr_cpu.yaml with the weights of scripts/train_default.sh.
 name: default
-description: "interim default: pretrained MC-CNN fast + WTA + post-processing (no LRCR yet)"
+description: "default: LRCR (T = 5) over SGM-aggregated MC-CNN costs, full resolution; trained on synthetic data"
 cost_network: {kind: mccnn_fast, weights: pretrained}
 cost_head: fast
 max_disparity: 64
 scale: 1.0
-method: wta
-postprocess: {subpixel: true, median: true, bilateral: true}
+method: lrcr
+aggregation: {enabled: true, p1: 0.4, p2: 4.0, gradient_scale: 0.5}
+lrcr: {hidden: [16, 16, 16, 16], head_channels: 64, steps: 5, variant: full, residual: true, share_views: true,
+       regression: local, local_radius: 2, normalize_input: true, comparative_channels: 16}
+weights: default.pt
+pad_borders: true
+postprocess: {subpixel: true, lr_check: true, lr_threshold: 1.0, median: true, bilateral: true}

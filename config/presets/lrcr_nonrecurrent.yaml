@@ -1,0 +1,14 @@
+# Table 1 ablation: the non-recurrent model (stage 1, trained on for the stage-2 budget). See lrcr_cpu.yaml.
+name: lrcr_nonrecurrent
+description: "ablation: non-recurrent LRCR (T = 1), trained with the same budget"
+cost_network: {kind: mccnn_fast, weights: pretrained}
+cost_head: fast
+max_disparity: 64
+scale: 1.0
+method: lrcr
+aggregation: {enabled: true, p1: 0.4, p2: 4.0, gradient_scale: 0.5}
+lrcr: {hidden: [16, 16, 16, 16], head_channels: 64, steps: 1, variant: nonrecurrent, residual: true, share_views: true,
+       regression: local, local_radius: 2, normalize_input: true, comparative_channels: 16}
+weights: lrcr_nonrecurrent.pt
+pad_borders: true
+postprocess: {subpixel: true, lr_check: true, lr_threshold: 1.0, median: true, bilateral: true}

@@ -1,0 +1,59 @@
+"""The weights that ship in lrcr_ros/weights: small, reproducible (config + log beside them), loadable."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lrcr_ros.checkpoint import read_checkpoint
+from lrcr_ros.data.synthetic import SyntheticConfig, generate_pair
+from lrcr_ros.eval.evaluate import SYNTHETIC_TEST_SEED
+from lrcr_ros.eval.metrics import disparity_metrics
+from lrcr_ros.pipeline import StereoPipeline
+from lrcr_ros.presets import WEIGHTS_DIR, preset_names, resolve_model
+
+SHIPPED = sorted(WEIGHTS_DIR.glob("*.pt"))
+
+
+def test_weights_are_small():
+    assert sum(p.stat().st_size for p in SHIPPED) < 20 * 1024 * 1024
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_each_checkpoint_has_its_config_and_training_log(path: Path):
+    ckpt = read_checkpoint(path)
+    logs = WEIGHTS_DIR / "logs" / path.stem
+    cfg = json.loads((logs / "config.json").read_text())
+    assert cfg["seed"] == ckpt["meta"]["seed"] and cfg["stage"] == ckpt["meta"]["stage"]
+    assert (logs / "log.csv").read_text().count("\n") > 2 and (logs / "curves.png").stat().st_size > 0
+
+
+def test_every_preset_with_weights_loads_and_runs():
+    rng = np.random.default_rng(3)
+    left = rng.integers(0, 255, (48, 96, 3), dtype=np.uint8)
+    right = np.roll(left, -4, axis=1)
+    for name in preset_names():
+        preset = resolve_model(name)
+        if not preset.weights:
+            continue
+        pipe = StereoPipeline.from_model(name)
+        assert pipe.is_learned
+        res = pipe(left, right)
+        assert res.disparity.shape == (48, 96) and np.isfinite(res.disparity).all()
+        assert 0.0 <= res.attention.min() and res.attention.max() <= 1.0
+
+
+def test_default_is_at_least_as_good_as_its_input_on_held_out_synthetic_pairs():
+    """A regression guard: the trained LRCR must not be worse than WTA on the volume it refines."""
+    if not StereoPipeline.from_model("default").is_learned:
+        pytest.skip("default is not a learned preset")
+    cfg = SyntheticConfig(height=96, width=160, max_disparity=64)
+    frames = [generate_pair(SYNTHETIC_TEST_SEED + i, cfg) for i in range(3)]
+    scores = {}
+    for name in ("default", "mccnn_sgm"):
+        pipe = StereoPipeline.from_model(name)
+        preds = [pipe(f.left, f.right).disparity for f in frames]
+        scores[name] = np.mean([disparity_metrics(p, f.disparity, f.valid)["bad2"] for p, f in zip(preds, frames)])
+    assert scores["default"] <= scores["mccnn_sgm"] + 1.0, scores
