@@ -208,36 +208,41 @@ class StereoPipeline:
             vol_l, vol_r = self.model.aggregate(vol_l, vol_r, tl, tr)
             timings["aggregation"] = _ms(t)
         t = time.perf_counter()
-        raw_steps = self._disparity_steps(vol_l, vol_r, steps or self.steps)
+        raw_steps, steps_run = self._disparity_steps(vol_l, vol_r, steps or self.steps, keep_steps)
         timings["lrcr" if self.is_learned else "wta"] = _ms(t)
         t = time.perf_counter()
-        finals = self._finish(raw_steps[-1], size, guides, right_view)
         kept = [StepResult(*self._finish(s, size, guides, True)) for s in raw_steps] if keep_steps else []
+        if kept:
+            last = kept[-1]
+            disp, disp_r, att, att_r = last.disparity, last.disparity_right, last.attention, last.attention_right
+        else:
+            disp, disp_r, att, att_r = self._finish(raw_steps[-1], size, guides, right_view)
         timings["postprocess"] = _ms(t)
         timings["total"] = _ms(t0)
-        disp, disp_r, att, att_r = finals
         return StereoResult(disp, disp_r if right_view else None, att, att_r if right_view else None, kept,
-                            len(raw_steps), timings, self.name)
+                            steps_run, timings, self.name)
 
-    def _disparity_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int) -> list[tuple[Tensor, ...]]:
-        """Per step: (disp_l, disp_r, att_l, att_r) at the working resolution, read out as configured."""
+    def _disparity_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int, every_step: bool
+                         ) -> tuple[list[tuple[Tensor, ...]], int]:
+        """(disp_l, disp_r, att_l, att_r) at the working resolution, read out as configured, for every step or
+        only the last one; and the number of steps run."""
         pp = self.postprocess
         if self.model.lrcr is None:
             d_l, d_r = winner_takes_all(vol_l), winner_takes_all(vol_r)
             if pp.subpixel:
                 d_l, d_r = parabola_subpixel(vol_l, d_l), parabola_subpixel(vol_r, d_r)
             i_l, i_r = induced_disparities(d_l, d_r)
-            return [self._lr_fill(d_l, d_r, consistency_error(d_l, i_l), consistency_error(d_r, i_r))]
+            return [self._lr_fill(d_l, d_r, consistency_error(d_l, i_l), consistency_error(d_r, i_r))], 1
         out = self.model.refine(vol_l, vol_r, steps=steps, early_exit=self.early_exit)
         results = []
-        for k in range(out.steps_run):
+        for k in range(out.steps_run) if every_step else [out.steps_run - 1]:
             d_l, d_r = out.disp_left[k], out.disp_right[k]
             if pp.subpixel:  # parabola around the winner of the step's cost tensor replaces the soft read-out
                 c_l, c_r = out.costs_left[k], out.costs_right[k]
                 d_l = parabola_subpixel(c_l, winner_takes_all(c_l))
                 d_r = parabola_subpixel(c_r, winner_takes_all(c_r))
             results.append(self._lr_fill(d_l, d_r, out.attention_left[k], out.attention_right[k]))
-        return results
+        return results, out.steps_run
 
     def _lr_fill(self, d_l: Tensor, d_r: Tensor, a_l: Tensor, a_r: Tensor) -> tuple[Tensor, ...]:
         """The left-right check and background filling of both views, when switched on."""

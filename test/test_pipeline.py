@@ -229,3 +229,25 @@ def test_every_shipped_preset_parses() -> None:
     for name in names:
         preset = resolve_model(name)
         assert preset.method in ("wta", "lrcr") and preset.num_disparities >= 2
+
+
+def test_final_output_is_the_same_with_and_without_the_kept_steps(tmp_path):
+    import yaml
+
+    preset = {"name": "steps", "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"}, "cost_head": "fast",
+              "max_disparity": 16, "scale": 0.5, "method": "lrcr", "pad_borders": True,
+              "aggregation": {"enabled": True, "p1": 0.4, "p2": 4.0, "gradient_scale": 0.5},
+              "lrcr": {"hidden": [4, 4], "head_channels": 8, "steps": 3, "residual": True, "share_views": True},
+              "postprocess": {"subpixel": True, "lr_check": True, "median": True, "bilateral": True}}
+    path = tmp_path / "steps.yaml"
+    path.write_text(yaml.safe_dump(preset))
+    pipe = StereoPipeline.from_model(str(path))
+    rng = np.random.default_rng(5)
+    left = rng.integers(0, 255, (40, 72, 3), dtype=np.uint8)
+    right = np.roll(left, -3, axis=1)
+    plain = pipe(left, right)
+    kept = pipe(left, right, keep_steps=True)
+    assert plain.steps_run == kept.steps_run == 3 and len(kept.steps) == 3 and not plain.steps
+    np.testing.assert_array_equal(plain.disparity, kept.disparity)
+    np.testing.assert_array_equal(plain.disparity_right, kept.disparity_right)
+    np.testing.assert_array_equal(kept.steps[-1].disparity, kept.disparity)
