@@ -27,6 +27,5 @@ setup(
     maintainer_email="lrcr-ros@example.com",
     description="LRCR learned stereo depth for ROS 2: node, rosbag evaluation, training, benchmarks",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={"console_scripts": [f"{c} = {PACKAGE}.cli:{c}_main" for c in COMMANDS]},
 )
