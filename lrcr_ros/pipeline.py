@@ -233,12 +233,12 @@ class StereoPipeline:
                 d_l, d_r = parabola_subpixel(vol_l, d_l), parabola_subpixel(vol_r, d_r)
             i_l, i_r = induced_disparities(d_l, d_r)
             return [self._lr_fill(d_l, d_r, consistency_error(d_l, i_l), consistency_error(d_r, i_r))], 1
-        out = self.model.refine(vol_l, vol_r, steps=steps, early_exit=self.early_exit)
+        out = self.model.refine(vol_l, vol_r, steps=steps, early_exit=self.early_exit, keep_costs=every_step)
         results = []
         for k in range(out.steps_run) if every_step else [out.steps_run - 1]:
             d_l, d_r = out.disp_left[k], out.disp_right[k]
             if pp.subpixel:  # parabola around the winner of the step's cost tensor replaces the soft read-out
-                c_l, c_r = out.costs_left[k], out.costs_right[k]
+                c_l, c_r = out.costs_left[k if every_step else -1], out.costs_right[k if every_step else -1]
                 d_l = parabola_subpixel(c_l, winner_takes_all(c_l))
                 d_r = parabola_subpixel(c_r, winner_takes_all(c_r))
             results.append(self._lr_fill(d_l, d_r, out.attention_left[k], out.attention_right[k]))

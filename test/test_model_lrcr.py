@@ -202,3 +202,16 @@ def test_bad_configuration_and_shapes_are_refused() -> None:
     model = _model(11, steps=1)
     with pytest.raises(ValueError, match="cost volumes"):
         model(torch.zeros(1, D + 1, H, W), torch.zeros(1, D + 1, H, W))
+
+
+def test_keep_costs_false_keeps_only_the_last_step_cost():
+    from lrcr_ros.model.lrcr import LRCR, LRCRConfig
+
+    torch.manual_seed(0)
+    model = LRCR(LRCRConfig(num_disparities=6, hidden=[3, 3], head_channels=6, steps=3)).eval()
+    vl, vr = torch.rand(1, 6, 8, 12), torch.rand(1, 6, 8, 12)
+    with torch.no_grad():
+        every = model(vl, vr)
+        last = model(vl, vr, keep_costs=False)
+    assert len(every.costs_left) == 3 and len(last.costs_left) == 1 == len(last.costs_right)
+    assert torch.equal(last.cost_left, every.cost_left) and torch.equal(last.disp_left[-1], every.disp_left[-1])

@@ -165,11 +165,12 @@ class LRCR(nn.Module):
         return self._compare(d_l, d_r, i_l, i_r)
 
     def forward(self, cost_left: Tensor, cost_right: Tensor, steps: int | None = None,
-                early_exit: float | None = None) -> LRCROutput:
+                early_exit: float | None = None, keep_costs: bool = True) -> LRCROutput:
         """Run ``steps`` (default: the config's; 1 for the non-recurrent variant) refinement steps.
 
         ``early_exit`` (default: the config's) stops after a step whose attention maps of both views have a mean
-        below the threshold. Returns every step's disparities and attention maps for both views.
+        below the threshold. Returns every step's disparities and attention maps for both views, and every
+        step's cost tensors, or with ``keep_costs`` False only the last step's (memory: D x H x W a view).
         """
         cfg = self.cfg
         steps = 1 if cfg.variant == "nonrecurrent" else (steps or cfg.steps)
@@ -193,6 +194,9 @@ class LRCR(nn.Module):
             out.disp_right.append(d_r)
             out.attention_left.append(err_l)
             out.attention_right.append(err_r)
+            if not keep_costs:
+                out.costs_left.clear()
+                out.costs_right.clear()
             out.costs_left.append(c_l)
             out.costs_right.append(c_r)
             if early_exit is not None and early_exit > 0 and cfg.variant != "wo_comp" and (

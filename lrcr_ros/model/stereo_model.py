@@ -91,10 +91,10 @@ class StereoModel(nn.Module):
         return vol_l, vol_r
 
     def refine(self, vol_l: Tensor, vol_r: Tensor, steps: int | None = None,
-               early_exit: float | None = None) -> LRCROutput:
+               early_exit: float | None = None, keep_costs: bool = True) -> LRCROutput:
         if self.lrcr is None:
             raise RuntimeError("this preset has no LRCR (method: wta)")
-        return self.lrcr(vol_l, vol_r, steps=steps, early_exit=early_exit)
+        return self.lrcr(vol_l, vol_r, steps=steps, early_exit=early_exit, keep_costs=keep_costs)
 
 
 def load_stereo_model(preset: Preset) -> StereoModel:
