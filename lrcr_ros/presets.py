@@ -16,9 +16,9 @@ from typing import Any
 
 import yaml
 
+from .checkpoint import read_checkpoint
 from .errors import InputError
 
-CHECKPOINT_FORMAT = "lrcr_ros/1"
 PACKAGE_DIR = Path(__file__).resolve().parent
 WEIGHTS_DIR = PACKAGE_DIR / "weights"
 
@@ -122,11 +122,8 @@ def resolve_model(name_or_path: str) -> Preset:
     if p.suffix == ".pt":
         if not p.is_file():
             raise InputError(f"no such checkpoint: {p}")
-        from .checkpoint import read_checkpoint
-
         ckpt = read_checkpoint(p)
-        preset = Preset.from_dict({**ckpt["preset"], "weights": str(p.resolve())}, source=str(p))
-        return preset
+        return Preset.from_dict({**ckpt["preset"], "weights": str(p.resolve())}, source=str(p))
     path = config_dir() / "presets" / f"{name_or_path}.yaml"
     if not path.is_file():
         raise InputError(f"unknown model {name_or_path!r}: not a preset ({', '.join(preset_names())}), "
