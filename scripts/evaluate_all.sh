@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 OUT=${1:-out}
-$PY -m lrcr_ros benchmark --presets default,fast,mccnn_wta,mccnn_sgm,lrcr_tiny --output "$OUT/benchmark"
+$PY -m lrcr_ros benchmark --presets default,fast,mccnn_wta,mccnn_sgm --steps-preset default --output "$OUT/benchmark"
 # Table 1 on the real pair, with every benchmarked preset's accuracy beside its latency
 $PY -m lrcr_ros evaluate --dataset motorcycle --benchmark "$OUT/benchmark/benchmark.json" \
     --output "$OUT/evaluate/motorcycle"
