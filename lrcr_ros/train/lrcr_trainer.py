@@ -215,9 +215,14 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
 
     per_rank = max(cfg.batch_size, cfg.data.train_samples // info.world_size)
     t_build = time.perf_counter()
-    generation = start_epoch // cfg.data.refresh_every if cfg.data.refresh_every else 0
-    train_set = volume_set(model, cfg, preset, per_rank, cfg.data.seed + generation, info.rank,
-                           cfg.data.vertical_jitter, cfg.seed + info.rank, progress and info.is_main)
+
+    def training_set(generation: int, show_progress: bool) -> VolumeSet:
+        """The pairs of one data generation (``refresh_every``): the same whether a run resumed or not."""
+        return volume_set(model, cfg, preset, per_rank, cfg.data.seed + generation, info.rank,
+                          cfg.data.vertical_jitter, cfg.seed + info.rank + generation, show_progress)
+
+    train_set = training_set(start_epoch // cfg.data.refresh_every if cfg.data.refresh_every else 0,
+                             progress and info.is_main)
     val_set = volume_set(model, cfg, preset, cfg.data.val_samples, cfg.data.val_seed, 0, 0.0, cfg.seed,
                          False) if info.is_main and cfg.data.val_samples else None
     if info.is_main:
@@ -229,9 +234,7 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
     t0 = time.perf_counter()
     for epoch in range(start_epoch, cfg.epochs):
         if cfg.data.refresh_every and epoch > start_epoch and epoch % cfg.data.refresh_every == 0:
-            generation = epoch // cfg.data.refresh_every
-            train_set = volume_set(model, cfg, preset, per_rank, cfg.data.seed + generation, info.rank,
-                                   cfg.data.vertical_jitter, cfg.seed + info.rank + generation, False)
+            train_set = training_set(epoch // cfg.data.refresh_every, False)
         lrcr.train()
         batches = list(train_set.batches(cfg.batch_size, rng))
         bar = batches
