@@ -203,7 +203,7 @@ class StereoPipeline:
         t = time.perf_counter()
         vol_l, vol_r = self.model.volumes_from_features(feats)
         timings["cost_volume"] = _ms(t)
-        if self.model.aggregation.enabled:
+        if self.model.aggregates:
             t = time.perf_counter()
             vol_l, vol_r = self.model.aggregate(vol_l, vol_r, tl, tr)
             timings["aggregation"] = _ms(t)

@@ -61,6 +61,7 @@ class Preset:
     weights: str | None = None
     postprocess: dict[str, Any] = field(default_factory=dict)
     aggregation: dict[str, Any] = field(default_factory=dict)
+    cross_aggregation: dict[str, Any] = field(default_factory=dict)
     pad_borders: bool = False
     source: str = ""
 
@@ -80,7 +81,7 @@ class Preset:
     def to_dict(self) -> dict[str, Any]:
         return {k: copy.deepcopy(getattr(self, k)) for k in (
             "name", "description", "cost_network", "cost_head", "max_disparity", "scale", "method", "lrcr",
-            "weights", "postprocess", "aggregation", "pad_borders")}
+            "weights", "postprocess", "aggregation", "cross_aggregation", "pad_borders")}
 
     @staticmethod
     def from_dict(d: dict[str, Any], source: str = "") -> "Preset":

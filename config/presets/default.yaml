@@ -1,12 +1,13 @@
 # The shipped default: the CPU LRCR of lrcr_cpu.yaml with the weights of scripts/train_default.sh.
 name: default
-description: "default: LRCR (T = 5) over SGM-aggregated MC-CNN costs, full resolution; trained on synthetic data"
+description: "default: LRCR (T = 5) over cross- and SGM-aggregated MC-CNN costs, full resolution; trained on synthetic data"
 cost_network: {kind: mccnn_fast, weights: pretrained}
 cost_head: fast
 max_disparity: 64
 scale: 1.0
 method: lrcr
-aggregation: {enabled: true, p1: 0.4, p2: 4.0, gradient_scale: 0.5}
+cross_aggregation: {enabled: true, intensity: 0.2, distance: 9, iterations: 2}
+aggregation: {enabled: true, p1: 0.2, p2: 1.0, gradient_scale: 0.5}
 lrcr: {hidden: [16, 16, 16, 16], head_channels: 64, steps: 5, variant: full, residual: true, share_views: true,
        regression: local, local_radius: 2, normalize_input: true, comparative_channels: 16}
 weights: default.pt

@@ -6,7 +6,8 @@ cost_head: fast
 max_disparity: 64
 scale: 1.0
 method: lrcr
-aggregation: {enabled: true, p1: 0.4, p2: 4.0, gradient_scale: 0.5}
+cross_aggregation: {enabled: true, intensity: 0.2, distance: 9, iterations: 2}
+aggregation: {enabled: true, p1: 0.2, p2: 1.0, gradient_scale: 0.5}
 lrcr: {hidden: [16, 16, 16, 16], head_channels: 64, steps: 1, variant: nonrecurrent, residual: true, share_views: true,
        regression: local, local_radius: 2, normalize_input: true, comparative_channels: 16}
 weights: lrcr_nonrecurrent.pt

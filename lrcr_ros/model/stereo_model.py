@@ -11,6 +11,7 @@ from ..checkpoint import read_checkpoint
 from ..errors import InputError
 from ..presets import Preset, resolve_weights_path
 from .cost_net import MCCNN_CHANNELS, CostNetSpec, MatchingCostNet, load_pretrained_mccnn
+from .cbca import CBCAConfig, cross_aggregate_pair
 from .cost_volume import cost_volumes
 from .lrcr import LRCR, LRCRConfig, LRCROutput
 from .sgm import SGMConfig, sgm_aggregate
@@ -40,6 +41,7 @@ class StereoModel(nn.Module):
         super().__init__()
         self.preset = preset
         self.cost_net = build_cost_net(preset, load_pretrained)
+        self.cross_aggregation = CBCAConfig.from_dict(preset.cross_aggregation or {})
         self.aggregation = SGMConfig.from_dict(preset.aggregation or {})
         self.lrcr: LRCR | None = LRCR(lrcr_config(preset)) if preset.method == "lrcr" else None
 
@@ -72,8 +74,15 @@ class StereoModel(nn.Module):
             images = F.pad(images, (pad, pad, 0, 0), mode="replicate")
         return self.cost_net.features(images)
 
+    @property
+    def aggregates(self) -> bool:
+        """Whether the preset aggregates its cost volumes (cross-based and / or semi-global)."""
+        return self.cross_aggregation.enabled or self.aggregation.enabled
+
     def aggregate(self, vol_l: Tensor, vol_r: Tensor, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
-        """Semi-global aggregation of both volumes (guided by each view's image), if enabled; else unchanged."""
+        """Cross-based then semi-global aggregation of both volumes (each guided by the images), as enabled;
+        MC-CNN's order. Unchanged when neither is on."""
+        vol_l, vol_r = cross_aggregate_pair(vol_l, vol_r, left, right, self.cross_aggregation)
         if not self.aggregation.enabled:
             return vol_l, vol_r
         b = vol_l.shape[0]

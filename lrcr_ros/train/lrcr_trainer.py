@@ -120,7 +120,8 @@ def volume_set(model: StereoModel, cfg: TrainConfig, preset: Preset, n: int, dat
     key_fields = {"format": 1, "n": n, "data_seed": data_seed, "rank": rank, "jitter": jitter, "rng": rng_seed,
                   "height": cfg.data.height, "width": cfg.data.width, "synthetic": cfg.data.synthetic,
                   **{k: getattr(preset, k) for k in ("cost_network", "cost_head", "max_disparity", "scale",
-                                                      "aggregation", "pad_borders")}}
+                                                      "aggregation", "pad_borders")},
+                  **({"cross_aggregation": preset.cross_aggregation} if preset.cross_aggregation else {})}
     key = hashlib.sha1(json.dumps(key_fields, sort_keys=True, default=str).encode()).hexdigest()[:16]
     path = Path(cfg.cache_dir) / f"volumes_{key}.pt" if cfg.cache_dir else None
     if path is not None and path.is_file():
