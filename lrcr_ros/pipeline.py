@@ -208,7 +208,8 @@ class StereoPipeline:
             vol_l, vol_r = self.model.aggregate(vol_l, vol_r, tl, tr)
             timings["aggregation"] = _ms(t)
         t = time.perf_counter()
-        raw_steps, steps_run = self._disparity_steps(vol_l, vol_r, steps or self.steps, keep_steps)
+        work_guides = (unit_range(tl[0, 0].cpu().numpy()), unit_range(tr[0, 0].cpu().numpy()))
+        raw_steps, steps_run = self._disparity_steps(vol_l, vol_r, steps or self.steps, keep_steps, work_guides)
         timings["lrcr" if self.is_learned else "wta"] = _ms(t)
         t = time.perf_counter()
         kept = [StepResult(*self._finish(s, size, guides, True)) for s in raw_steps] if keep_steps else []
@@ -222,17 +223,18 @@ class StereoPipeline:
         return StereoResult(disp, disp_r if right_view else None, att, att_r if right_view else None, kept,
                             steps_run, timings, self.name)
 
-    def _disparity_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int, every_step: bool
-                         ) -> tuple[list[tuple[Tensor, ...]], int]:
+    def _disparity_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int, every_step: bool,
+                         guides: tuple[np.ndarray, np.ndarray]) -> tuple[list[tuple[Tensor, ...]], int]:
         """(disp_l, disp_r, att_l, att_r) at the working resolution, read out as configured, for every step or
-        only the last one; and the number of steps run."""
+        only the last one; and the number of steps run. ``guides``: both views in [0, 1] at that resolution."""
         pp = self.postprocess
         if self.model.lrcr is None:
             d_l, d_r = winner_takes_all(vol_l), winner_takes_all(vol_r)
             if pp.subpixel:
                 d_l, d_r = parabola_subpixel(vol_l, d_l), parabola_subpixel(vol_r, d_r)
             i_l, i_r = induced_disparities(d_l, d_r)
-            return [self._lr_fill(d_l, d_r, consistency_error(d_l, i_l), consistency_error(d_r, i_r))], 1
+            errors = consistency_error(d_l, i_l), consistency_error(d_r, i_r)
+            return [self._lr_fill(d_l, d_r, *errors, guides)], 1
         out = self.model.refine(vol_l, vol_r, steps=steps, early_exit=self.early_exit, keep_costs=every_step)
         results = []
         for k in range(out.steps_run) if every_step else [out.steps_run - 1]:
@@ -241,17 +243,18 @@ class StereoPipeline:
                 c_l, c_r = out.costs_left[k if every_step else -1], out.costs_right[k if every_step else -1]
                 d_l = parabola_subpixel(c_l, winner_takes_all(c_l))
                 d_r = parabola_subpixel(c_r, winner_takes_all(c_r))
-            results.append(self._lr_fill(d_l, d_r, out.attention_left[k], out.attention_right[k]))
+            results.append(self._lr_fill(d_l, d_r, out.attention_left[k], out.attention_right[k], guides))
         return results, out.steps_run
 
-    def _lr_fill(self, d_l: Tensor, d_r: Tensor, a_l: Tensor, a_r: Tensor) -> tuple[Tensor, ...]:
-        """The left-right check and background filling of both views, when switched on."""
+    def _lr_fill(self, d_l: Tensor, d_r: Tensor, a_l: Tensor, a_r: Tensor, guides: tuple[np.ndarray, np.ndarray]
+                 ) -> tuple[Tensor, ...]:
+        """The left-right check and the filling of both views, when switched on."""
         pp = self.postprocess
         if not pp.lr_check:
             return d_l, d_r, a_l, a_r
         i_l, i_r = induced_disparities(d_l, d_r)
-        return (left_right_fill(d_l, i_l, pp.lr_threshold, "left"),
-                left_right_fill(d_r, i_r, pp.lr_threshold, "right"), a_l, a_r)
+        return (left_right_fill(d_l, i_l, pp.lr_threshold, "left", guides[0], pp),
+                left_right_fill(d_r, i_r, pp.lr_threshold, "right", guides[1], pp), a_l, a_r)
 
     def _finish(self, step: tuple[Tensor, ...], size: tuple[int, int], guides: tuple[np.ndarray, np.ndarray],
                 right_view: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from lrcr_ros.model.disparity import winner_takes_all
-from lrcr_ros.model.postprocess import fill_holes_from_left, joint_bilateral_filter, left_right_fill
+from lrcr_ros.model.postprocess import (PostProcessConfig, fill_holes_from_left, joint_bilateral_filter,
+                                       left_right_fill, weighted_median_fill)
 from lrcr_ros.model.sgm import SGMConfig, _aggregate_rows, sgm_aggregate
 from lrcr_ros.model.stereo_model import StereoModel
 from lrcr_ros.presets import Preset
@@ -67,6 +68,52 @@ def test_left_right_fill_replaces_only_inconsistent_pixels():
     disp_r = torch.tensor([[[[4.0, 9.0, 2.0, 2.0]]]])
     out_r = left_right_fill(disp_r, torch.tensor([[[[4.0, 2.0, 2.0, 2.0]]]]), 1.0, "right")
     assert out_r.flatten().tolist() == [4.0, 2.0, 2.0, 2.0]  # the right view fills from its right
+
+
+def test_weighted_median_by_hand():
+    # a 1x3 window around the middle pixel: values 1, 7, 3 with weights exp(-|dI|/0.5 - |d|/1)
+    disp = np.array([[1.0, 7.0, 3.0]], np.float32)
+    guide = np.array([[0.0, 0.0, 1.0]], np.float32)
+    mask = np.array([[False, True, False]])
+    w = {1.0: np.exp(-1.0), 7.0: 1.0, 3.0: np.exp(-2.0 - 1.0)}  # sorted: 1, 3, 7; half of the total weight
+    assert w[1.0] + w[3.0] < sum(w.values()) / 2  # ... is only reached at 7
+    out = weighted_median_fill(disp, mask, guide, radius=1, sigma_intensity=0.5, sigma_space=1.0)
+    assert out.tolist() == [[1.0, 7.0, 3.0]]
+    # a flat guide and a wide spatial sigma: nearly equal weights, the plain median 3
+    flat = np.zeros((1, 3), np.float32)
+    assert weighted_median_fill(disp, mask, flat, 1, 0.5, 100.0).tolist() == [[1.0, 3.0, 3.0]]
+    assert weighted_median_fill(disp, np.zeros_like(mask), flat, 1, 0.5, 100.0).tolist() == disp.tolist()
+
+
+def test_weighted_median_fill_follows_the_image_edge():
+    # an occluded band was refilled along the rows with the wrong value in its lower half; the guide says the
+    # lower half belongs to the region below, so the weighted median takes that region's disparity there
+    guide = np.zeros((12, 12), np.float32)
+    guide[6:] = 1.0
+    truth = np.where(guide > 0, 20.0, 5.0).astype(np.float32)
+    disp = truth.copy()
+    disp[6:, 4] = 5.0  # row-wise fill carried the upper region's value into the lower half
+    mask = np.zeros((12, 12), bool)
+    mask[:, 4] = True
+    out = weighted_median_fill(disp, mask, guide, radius=3, sigma_intensity=0.05, sigma_space=3.0)
+    np.testing.assert_array_equal(out, truth)
+    # through the left-right check: the band at x = 4 fails; the row-wise background fill copies x = 3 (the
+    # upper region's value) into the lower rows, where the guide joins x = 4 to the region on its right
+    guide = np.zeros((12, 12), np.float32)
+    guide[6:, 4:] = 1.0
+    truth = np.where(guide > 0, 20.0, 5.0).astype(np.float32)
+    t = torch.from_numpy(truth.copy())[None, None]
+    t[..., 4] = 40.0  # a mismatch
+    induced = t.clone()
+    induced[..., 4] = -10.0
+    background = left_right_fill(t, induced, 1.0, "left")[0, 0].numpy()
+    assert (background[6:, 4] == 5.0).all()
+    cfg = PostProcessConfig(lr_check=True, lr_fill="weighted_median", fill_radius=3, fill_sigma_intensity=0.05,
+                            fill_sigma_space=3.0)
+    got = left_right_fill(t, induced, 1.0, "left", guide, cfg)[0, 0].numpy()
+    np.testing.assert_array_equal(got, truth)
+    with pytest.raises(ValueError, match="lr_fill must be one of"):
+        PostProcessConfig(lr_fill="nearest")
 
 
 def test_joint_bilateral_keeps_an_image_aligned_step_sharp():

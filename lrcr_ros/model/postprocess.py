@@ -12,24 +12,40 @@ from torch import Tensor
 from ..settings import from_mapping
 
 
+LR_FILLS = ("background", "weighted_median")
+
+
 @dataclass
 class PostProcessConfig:
     """Each step is switchable; sub-pixel enhancement itself lives in :mod:`lrcr_ros.model.disparity`.
 
     ``lr_check``: pixels whose left and right disparities disagree by more than ``lr_threshold`` (working
     resolution pixels) are refilled from their nearest consistent neighbour towards the background side (left
-    in the left view, right in the right view), the classic occlusion filling.
+    in the left view, right in the right view), the classic occlusion filling. With ``lr_fill:
+    weighted_median`` the refilled pixels then take the weighted median of their ``(2 fill_radius + 1)^2``
+    window, weights falling with the intensity difference (``fill_sigma_intensity``, guide in [0, 1]) and the
+    distance (``fill_sigma_space``): the fill follows image edges instead of running straight along the row.
     """
 
     subpixel: bool = True
     lr_check: bool = False
     lr_threshold: float = 1.0
+    lr_fill: str = "background"  # "background" | "weighted_median"
+    fill_radius: int = 13
+    fill_sigma_intensity: float = 0.05
+    fill_sigma_space: float = 13.0
     median: bool = True
     median_size: int = 5
     bilateral: bool = True
     bilateral_radius: int = 2
     bilateral_sigma_space: float = 2.0
     bilateral_sigma_intensity: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.lr_fill not in LR_FILLS:
+            raise ValueError(f"lr_fill must be one of {', '.join(LR_FILLS)}, not {self.lr_fill!r}")
+        if self.fill_radius < 1 or self.fill_sigma_intensity <= 0 or self.fill_sigma_space <= 0:
+            raise ValueError("fill_radius must be >= 1 and the fill sigmas > 0")
 
     @staticmethod
     def from_dict(d: dict) -> "PostProcessConfig":
@@ -114,13 +130,50 @@ def fill_holes_from_left(disp: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.where(np.isfinite(out), out, 0.0).astype(np.float32))
 
 
-def left_right_fill(disp: Tensor, induced: Tensor, threshold: float, view: str) -> Tensor:
+def weighted_median_fill(disp: np.ndarray, mask: np.ndarray, guide: np.ndarray, radius: int,
+                         sigma_intensity: float, sigma_space: float, chunk: int = 4096) -> np.ndarray:
+    """Each pixel of ``mask`` takes the weighted median of ``disp`` over its (2r+1)^2 window (borders
+    replicated), weights ``exp(-|I(q) - I(p)| / sigma_intensity - |q - p| / sigma_space)``; others unchanged."""
+    if disp.shape != mask.shape or disp.shape != guide.shape:
+        raise ValueError(f"weighted median: disparity {disp.shape}, mask {mask.shape}, guide {guide.shape} differ")
+    out = np.array(disp, dtype=np.float32, copy=True)
+    ys, xs = np.nonzero(mask)
+    if len(ys) == 0:
+        return out
+    h, w = disp.shape
+    dy, dx = (a.ravel() for a in np.mgrid[-radius: radius + 1, -radius: radius + 1])
+    spatial = (np.hypot(dy, dx) / sigma_space).astype(np.float32)
+    src = np.asarray(disp, np.float32)
+    g = np.asarray(guide, np.float32)
+    for i in range(0, len(ys), chunk):
+        y, x = ys[i: i + chunk, None], xs[i: i + chunk, None]
+        yy, xx = np.clip(y + dy, 0, h - 1), np.clip(x + dx, 0, w - 1)
+        values = src[yy, xx]
+        weights = np.exp(-np.abs(g[yy, xx] - g[y, x]) / sigma_intensity - spatial)
+        order = np.argsort(values, axis=1)
+        values = np.take_along_axis(values, order, 1)
+        cum = np.cumsum(np.take_along_axis(weights, order, 1), axis=1)
+        pick = (cum < cum[:, -1:] / 2).sum(axis=1)
+        out[ys[i: i + chunk], xs[i: i + chunk]] = values[np.arange(len(values)), pick]
+    return out
+
+
+def left_right_fill(disp: Tensor, induced: Tensor, threshold: float, view: str, guide: np.ndarray | None = None,
+                    cfg: PostProcessConfig | None = None) -> Tensor:
     """Refill (1, 1, h, w) ``disp`` where ``|disp - induced| > threshold`` from the background side: from the
-    left in the left view, from the right in the right view (see :class:`PostProcessConfig`)."""
-    bad = (disp - induced).abs() > threshold
-    if not bool(bad.any()):
+    left in the left view, from the right in the right view; then, with ``cfg.lr_fill == 'weighted_median'``
+    and a [0, 1] ``guide`` of the view at this resolution, by :func:`weighted_median_fill` of the refilled pixels
+    (see :class:`PostProcessConfig`)."""
+    bad_t = (disp - induced).abs() > threshold
+    if not bool(bad_t.any()):
         return disp
+    bad = bad_t[0, 0].cpu().numpy()
     arr = disp[0, 0].detach().cpu().numpy().copy()
-    arr[bad[0, 0].cpu().numpy()] = np.nan
+    arr[bad] = np.nan
     filled = fill_holes_from_left(arr) if view == "left" else fill_holes_from_left(arr[:, ::-1])[:, ::-1]
+    if cfg is not None and cfg.lr_fill == "weighted_median":
+        if guide is None:
+            raise ValueError("the weighted-median fill needs the view's guide image")
+        filled = weighted_median_fill(filled, bad, guide, cfg.fill_radius, cfg.fill_sigma_intensity,
+                                      cfg.fill_sigma_space)
     return torch.from_numpy(np.ascontiguousarray(filled)).to(disp)[None, None]
