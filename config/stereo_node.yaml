@@ -31,6 +31,7 @@
     #   subpixel: true
     #   lr_check: false
     #   lr_threshold: 1.0
+    #   lr_fill: background       # or weighted_median
     #   median: true
     #   bilateral: true
     points2_attention_threshold: 0.5

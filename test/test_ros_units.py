@@ -201,6 +201,9 @@ def test_param_specs_check_ranges_and_choices():
     assert live["postprocess.median"].default is False
     assert live["postprocess.lr_check"].default is True and live["postprocess.lr_threshold"].default == 2.0
     assert live["postprocess.lr_threshold"].check(0.0) is not None
+    assert live["postprocess.lr_fill"].default == "background"
+    assert live["postprocess.lr_fill"].check("weighted_median") is None
+    assert live["postprocess.lr_fill"].check("nearest") is not None
     assert not any(s.live for s in STATIC_PARAMS)
     assert len({s.name for s in STATIC_PARAMS} | set(live)) == len(STATIC_PARAMS) + len(live)
 

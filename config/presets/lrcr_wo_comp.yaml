@@ -12,5 +12,5 @@ lrcr: {hidden: [16, 16, 16, 16], head_channels: 64, steps: 5, variant: wo_comp, 
        regression: local, local_radius: 2, normalize_input: true, comparative_channels: 16}
 weights: lrcr_wo_comp.pt
 pad_borders: true
-postprocess: {subpixel: true, lr_check: true, lr_threshold: 1.0, lr_fill: weighted_median,
+postprocess: {subpixel: true, lr_check: true, lr_threshold: 0.5, lr_fill: weighted_median,
               median: true, bilateral: true}

@@ -180,6 +180,7 @@ def _build_node_class():
                 self.pipeline.set_postprocess(subpixel=bool(live["postprocess.subpixel"]),
                                               lr_check=bool(live["postprocess.lr_check"]),
                                               lr_threshold=float(live["postprocess.lr_threshold"]),
+                                              lr_fill=str(live["postprocess.lr_fill"]),
                                               median=bool(live["postprocess.median"]),
                                               bilateral=bool(live["postprocess.bilateral"]))
             return live

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import InputError
+from ..model.postprocess import LR_FILLS
 
 INPUT_QOS_CHOICES = ("sensor_data", "reliable")
 
@@ -76,6 +77,9 @@ def live_params(steps: int, postprocess: dict[str, Any]) -> tuple[ParamSpec, ...
         ParamSpec("postprocess.lr_threshold", float(postprocess["lr_threshold"]), "largest left-right "
                   "difference (working-resolution px) a consistent pixel may have", live=True,
                   float_range=(0.1, 16.0)),
+        ParamSpec("postprocess.lr_fill", str(postprocess["lr_fill"]), "how pixels failing the left-right check "
+                  "are filled: background (nearest consistent pixel on the background side) or weighted_median "
+                  "(then an image-guided weighted median)", live=True, choices=LR_FILLS),
         ParamSpec("postprocess.median", bool(postprocess["median"]), "5x5 median filter", live=True),
         ParamSpec("postprocess.bilateral", bool(postprocess["bilateral"]), "joint bilateral filter guided by the "
                   "image", live=True),
