@@ -17,7 +17,7 @@ class TableRow:
 # aggregated volume that the learned models start from. StereoSGBM is added by evaluate itself.
 PAPER_ROWS: tuple[TableRow, ...] = (
     TableRow("WTA (MC-CNN fast, raw volume)", "mccnn_wta"),
-    TableRow("WTA (MC-CNN fast + SGM, the LRCR's input)", "mccnn_sgm"),
+    TableRow("WTA (MC-CNN fast + CBCA + SGM, the LRCR's input)", "mccnn_sgm"),
     TableRow("non-recurrent", "lrcr_nonrecurrent"),
     TableRow("w/o comp", "lrcr_wo_comp", recurrent=True),
     TableRow("w/o atten", "lrcr_wo_atten", recurrent=True),
