@@ -34,6 +34,7 @@
     #   lr_fill: background       # or weighted_median
     #   median: true
     #   bilateral: true
+    #   weighted_median: false
     points2_attention_threshold: 0.5
 
     diagnostics_period: 1.0     # seconds between /diagnostics messages

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from lrcr_ros.model.disparity import winner_takes_all
-from lrcr_ros.model.postprocess import (PostProcessConfig, fill_holes_from_left, joint_bilateral_filter,
-                                       left_right_fill, weighted_median_fill)
+from lrcr_ros.model.postprocess import (PostProcessConfig, fill_holes_from_left, filter_disparity,
+                                       joint_bilateral_filter, left_right_fill, weighted_median_fill)
 from lrcr_ros.model.sgm import SGMConfig, _aggregate_rows, sgm_aggregate
 from lrcr_ros.model.stereo_model import StereoModel
 from lrcr_ros.presets import Preset
@@ -114,6 +114,22 @@ def test_weighted_median_fill_follows_the_image_edge():
     np.testing.assert_array_equal(got, truth)
     with pytest.raises(ValueError, match="lr_fill must be one of"):
         PostProcessConfig(lr_fill="nearest")
+
+
+def test_weighted_median_filter_moves_a_disparity_edge_onto_the_image_edge():
+    # foreground fattening: the disparity step sits one pixel right of the image edge
+    guide = np.zeros((10, 16), np.float32)
+    guide[:, 8:] = 1.0
+    truth = np.where(guide > 0, 30.0, 10.0).astype(np.float32)
+    fat = truth.copy()
+    fat[:, 8] = 10.0
+    cfg = PostProcessConfig(median=False, bilateral=False, weighted_median=True, weighted_median_radius=3,
+                            weighted_median_sigma_intensity=0.1, weighted_median_sigma_space=3.0)
+    out = filter_disparity(fat, guide, cfg)
+    np.testing.assert_array_equal(out, truth)
+    assert set(np.unique(out)) <= set(np.unique(fat))  # a median: no value that was not there
+    with pytest.raises(ValueError, match="weighted_median_radius"):
+        PostProcessConfig(weighted_median_radius=0)
 
 
 def test_joint_bilateral_keeps_an_image_aligned_step_sharp():

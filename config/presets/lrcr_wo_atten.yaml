@@ -13,4 +13,4 @@ lrcr: {hidden: [16, 16, 16, 16], head_channels: 64, steps: 5, variant: wo_atten,
 weights: lrcr_wo_atten.pt
 pad_borders: true
 postprocess: {subpixel: true, lr_check: true, lr_threshold: 0.5, lr_fill: weighted_median,
-              median: true, bilateral: true}
+              median: false, bilateral: false, weighted_median: true}

@@ -12,4 +12,4 @@ cross_aggregation: {enabled: true, intensity: 0.2, distance: 9, iterations: 2}
 aggregation: {enabled: true, p1: 0.2, p2: 1.0, gradient_scale: 0.5}
 pad_borders: true
 postprocess: {subpixel: true, lr_check: true, lr_threshold: 0.5, lr_fill: weighted_median,
-              median: true, bilateral: true}
+              median: false, bilateral: false, weighted_median: true}

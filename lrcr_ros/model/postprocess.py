@@ -40,12 +40,19 @@ class PostProcessConfig:
     bilateral_radius: int = 2
     bilateral_sigma_space: float = 2.0
     bilateral_sigma_intensity: float = 0.1
+    weighted_median: bool = False  # image-guided weighted median over every pixel (after median / bilateral)
+    weighted_median_radius: int = 5
+    weighted_median_sigma_intensity: float = 0.1
+    weighted_median_sigma_space: float = 5.0
 
     def __post_init__(self) -> None:
         if self.lr_fill not in LR_FILLS:
             raise ValueError(f"lr_fill must be one of {', '.join(LR_FILLS)}, not {self.lr_fill!r}")
         if self.fill_radius < 1 or self.fill_sigma_intensity <= 0 or self.fill_sigma_space <= 0:
             raise ValueError("fill_radius must be >= 1 and the fill sigmas > 0")
+        if (self.weighted_median_radius < 1 or self.weighted_median_sigma_intensity <= 0
+                or self.weighted_median_sigma_space <= 0):
+            raise ValueError("weighted_median_radius must be >= 1 and the weighted-median sigmas > 0")
 
     @staticmethod
     def from_dict(d: dict) -> "PostProcessConfig":
@@ -103,13 +110,16 @@ def upsample_map(x: Tensor, size: tuple[int, int]) -> Tensor:
 
 
 def filter_disparity(disp: np.ndarray, guide: np.ndarray, cfg: PostProcessConfig) -> np.ndarray:
-    """Median then joint bilateral filtering, as switched on in ``cfg``."""
+    """Median, joint bilateral, then image-guided weighted median filtering, as switched on in ``cfg``."""
     out = disp
     if cfg.median:
         out = median_filter(out, cfg.median_size)
     if cfg.bilateral:
         out = joint_bilateral_filter(out, guide, cfg.bilateral_radius, cfg.bilateral_sigma_space,
                                      cfg.bilateral_sigma_intensity)
+    if cfg.weighted_median:
+        out = weighted_median_fill(out, np.ones(out.shape, bool), guide, cfg.weighted_median_radius,
+                                   cfg.weighted_median_sigma_intensity, cfg.weighted_median_sigma_space)
     return out
 
 
@@ -133,7 +143,9 @@ def fill_holes_from_left(disp: np.ndarray) -> np.ndarray:
 def weighted_median_fill(disp: np.ndarray, mask: np.ndarray, guide: np.ndarray, radius: int,
                          sigma_intensity: float, sigma_space: float, chunk: int = 4096) -> np.ndarray:
     """Each pixel of ``mask`` takes the weighted median of ``disp`` over its (2r+1)^2 window (borders
-    replicated), weights ``exp(-|I(q) - I(p)| / sigma_intensity - |q - p| / sigma_space)``; others unchanged."""
+    replicated), weights ``exp(-|I(q) - I(p)| / sigma_intensity - |q - p| / sigma_space)``; others unchanged.
+    With every pixel in ``mask`` this is the image-guided weighted median filter of cost-volume filtering
+    stereo: a disparity edge moves onto the nearest image edge, and no new values are invented."""
     if disp.shape != mask.shape or disp.shape != guide.shape:
         raise ValueError(f"weighted median: disparity {disp.shape}, mask {mask.shape}, guide {guide.shape} differ")
     out = np.array(disp, dtype=np.float32, copy=True)
@@ -148,13 +160,11 @@ def weighted_median_fill(disp: np.ndarray, mask: np.ndarray, guide: np.ndarray, 
     for i in range(0, len(ys), chunk):
         y, x = ys[i: i + chunk, None], xs[i: i + chunk, None]
         yy, xx = np.clip(y + dy, 0, h - 1), np.clip(x + dx, 0, w - 1)
-        values = src[yy, xx]
-        weights = np.exp(-np.abs(g[yy, xx] - g[y, x]) / sigma_intensity - spatial)
-        order = np.argsort(values, axis=1)
-        values = np.take_along_axis(values, order, 1)
-        cum = np.cumsum(np.take_along_axis(weights, order, 1), axis=1)
-        pick = (cum < cum[:, -1:] / 2).sum(axis=1)
-        out[ys[i: i + chunk], xs[i: i + chunk]] = values[np.arange(len(values)), pick]
+        values, order = torch.sort(torch.from_numpy(src[yy, xx]), dim=1)
+        weights = torch.from_numpy(np.exp(-np.abs(g[yy, xx] - g[y, x]) / sigma_intensity - spatial))
+        cum = torch.cumsum(torch.gather(weights, 1, order), dim=1)
+        pick = (cum < cum[:, -1:] / 2).sum(dim=1, keepdim=True)
+        out[ys[i: i + chunk], xs[i: i + chunk]] = torch.gather(values, 1, pick)[:, 0].numpy()
     return out
 
 

@@ -182,7 +182,8 @@ def _build_node_class():
                                               lr_threshold=float(live["postprocess.lr_threshold"]),
                                               lr_fill=str(live["postprocess.lr_fill"]),
                                               median=bool(live["postprocess.median"]),
-                                              bilateral=bool(live["postprocess.bilateral"]))
+                                              bilateral=bool(live["postprocess.bilateral"]),
+                                              weighted_median=bool(live["postprocess.weighted_median"]))
             return live
 
         # -- inputs -----------------------------------------------------------------------------------------

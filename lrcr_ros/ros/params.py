@@ -83,6 +83,8 @@ def live_params(steps: int, postprocess: dict[str, Any]) -> tuple[ParamSpec, ...
         ParamSpec("postprocess.median", bool(postprocess["median"]), "5x5 median filter", live=True),
         ParamSpec("postprocess.bilateral", bool(postprocess["bilateral"]), "joint bilateral filter guided by the "
                   "image", live=True),
+        ParamSpec("postprocess.weighted_median", bool(postprocess["weighted_median"]), "weighted median filter "
+                  "guided by the image (after median and bilateral)", live=True),
         ParamSpec("points2_attention_threshold", 0.5, "points whose attention is above this are left out of "
                   "points2", live=True, float_range=(0.0, 1.0)),
     )
