@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= out
 
-.PHONY: all setup demo test colcon clean benchmark evaluate
+.PHONY: all setup demo test colcon clean benchmark evaluate train-tiny
 
 all: test
 
@@ -32,6 +32,11 @@ benchmark: $(STAMP)
 
 evaluate: $(STAMP)
 	$(PY) -m lrcr_ros evaluate --output $(OUT)/evaluate
+
+# a tiny LRCR from scratch, both stages (about 2.5 minutes here): runs/tiny_stage2/last.pt
+train-tiny: $(STAMP)
+	$(PY) -m lrcr_ros train --config config/train/tiny_stage1.yaml
+	$(PY) -m lrcr_ros train --config config/train/tiny_stage2.yaml
 
 # build the package with colcon the way a Jazzy workspace does (colcon is in requirements.txt)
 colcon: $(STAMP)
