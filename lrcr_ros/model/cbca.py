@@ -105,13 +105,18 @@ def cross_aggregate(cost: Tensor, own: Tensor, other: Tensor, view: str, cfg: CB
 
     ``own`` and ``other`` are (H, W) images of this view and of the other one.
     """
+    return _aggregate_with_arms(cost, arm_lengths(own, cfg.intensity, cfg.distance),
+                                arm_lengths(other, cfg.intensity, cfg.distance), view, cfg)
+
+
+def _aggregate_with_arms(cost: Tensor, own_arms: dict[str, Tensor], other_arms: dict[str, Tensor], view: str,
+                         cfg: CBCAConfig) -> Tensor:
+    """:func:`cross_aggregate` from the two images' :func:`arm_lengths`."""
     if cost.dim() != 4 or cost.shape[0] != 1:
         raise ValueError(f"cross_aggregate takes one (1, D, H, W) volume, got {tuple(cost.shape)}")
     if view not in ("left", "right"):
         raise ValueError(f"view must be 'left' or 'right', got {view!r}")
     dnum = cost.shape[1]
-    own_arms = arm_lengths(own, cfg.intensity, cfg.distance)
-    other_arms = arm_lengths(other, cfg.intensity, cfg.distance)
     direction = -1 if view == "left" else 1
     out = torch.empty_like(cost[0])
     for d0 in range(0, dnum, cfg.chunk):
@@ -125,11 +130,14 @@ def cross_aggregate(cost: Tensor, own: Tensor, other: Tensor, view: str, cfg: CB
 
 def cross_aggregate_pair(vol_l: Tensor, vol_r: Tensor, left: Tensor, right: Tensor, cfg: CBCAConfig
                          ) -> tuple[Tensor, Tensor]:
-    """Both views' (B, D, H, W) volumes, guided by (B, 1, H, W) images; unchanged when ``cfg`` is off."""
+    """Both views' (B, D, H, W) volumes, guided by (B, 1, H, W) images; unchanged when ``cfg`` is off.
+    Each image's arms are computed once and serve both views."""
     if not cfg.enabled:
         return vol_l, vol_r
-    out_l = torch.cat([cross_aggregate(vol_l[i:i + 1], left[i, 0], right[i, 0], "left", cfg)
-                       for i in range(vol_l.shape[0])])
-    out_r = torch.cat([cross_aggregate(vol_r[i:i + 1], right[i, 0], left[i, 0], "right", cfg)
-                       for i in range(vol_r.shape[0])])
-    return out_l, out_r
+    out_l, out_r = [], []
+    for i in range(vol_l.shape[0]):
+        arms_l = arm_lengths(left[i, 0], cfg.intensity, cfg.distance)
+        arms_r = arm_lengths(right[i, 0], cfg.intensity, cfg.distance)
+        out_l.append(_aggregate_with_arms(vol_l[i:i + 1], arms_l, arms_r, "left", cfg))
+        out_r.append(_aggregate_with_arms(vol_r[i:i + 1], arms_r, arms_l, "right", cfg))
+    return torch.cat(out_l), torch.cat(out_r)

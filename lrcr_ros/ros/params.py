@@ -73,7 +73,7 @@ def live_params(steps: int, postprocess: dict[str, Any]) -> tuple[ParamSpec, ...
         ParamSpec("postprocess.subpixel", bool(postprocess["subpixel"]), "parabola sub-pixel read-out",
                   live=True),
         ParamSpec("postprocess.lr_check", bool(postprocess["lr_check"]), "left-right consistency check, "
-                  "inconsistent pixels refilled from the background side", live=True),
+                  "inconsistent pixels refilled as postprocess.lr_fill says", live=True),
         ParamSpec("postprocess.lr_threshold", float(postprocess["lr_threshold"]), "largest left-right "
                   "difference (working-resolution px) a consistent pixel may have", live=True,
                   float_range=(0.1, 16.0)),
