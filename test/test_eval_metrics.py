@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lrcr_ros.eval.metrics import bad_pixel_rate, d1_outliers, disparity_metrics, epe, pooled_metrics
+from lrcr_ros.eval.metrics import (bad_pixel_rate, consistency_split, d1_outliers, disparity_metrics, epe,
+                                   left_right_consistent, pooled_metrics)
 from lrcr_ros.eval.sgbm import sgbm_disparity
 
 PRED = np.array([[1.0, 2.0, np.nan, 10.0, 7.0]])
@@ -52,3 +53,42 @@ def test_sgbm_recovers_a_known_shift_without_holes():
     assert np.isfinite(disp).all()
     inner = disp[5:-5, 20:-10]
     assert np.median(np.abs(inner - 6.0)) < 0.25
+
+
+def test_left_right_consistency_by_hand():
+    # a fronto-parallel plane at disparity 2 seen by both views, except one wrong left pixel
+    d_r = np.full((1, 8), 2.0)
+    d_l = np.full((1, 8), 2.0)
+    d_l[0, 5] = 4.5  # D_R(5 - 4.5) = 2.0: off by 2.5 px
+    cons = left_right_consistent(d_l, d_r, threshold=1.0)
+    assert cons.tolist() == [[True] * 5 + [False] + [True] * 2]
+    # fractional disparities sample the right view linearly: D_R(3 - 1.5) = (0 + 2) / 2 = 1, within 1 px of 1.5
+    d_r2 = np.array([[0.0, 0.0, 2.0, 2.0, 2.0, 2.0]])
+    d_l2 = np.array([[0.0, 0.0, 0.0, 1.5, 2.0, 2.0]])
+    assert left_right_consistent(d_l2, d_r2, threshold=1.0)[0].tolist() == [True, True, False, True, True, True]
+    assert not left_right_consistent(d_l2, d_r2, threshold=0.4)[0, 3]
+    with pytest.raises(ValueError, match="differ in shape"):
+        left_right_consistent(d_l, d_r[:, :4])
+
+
+def test_consistency_split_adds_up_to_bad2_and_pools_by_pixels():
+    d_r = np.full((1, 8), 2.0)
+    d_l = np.full((1, 8), 2.0)
+    d_l[0, 5] = 4.5   # inconsistent and wrong (gt 2)
+    d_l[0, 1] = 2.5   # consistent and right
+    gt = np.full((1, 8), 2.0)
+    gt[0, 7] = 6.0    # consistent but wrong by 4
+    valid = np.ones((1, 8), bool)
+    valid[0, 0] = False
+    split = consistency_split([(d_l, d_r, gt, valid)])
+    assert split["inconsistent"] == pytest.approx(100 / 7)
+    assert split["bad_inconsistent"] == pytest.approx(100 / 7)
+    assert split["bad_consistent"] == pytest.approx(100 / 7)
+    bad2 = pooled_metrics([(d_l, gt, valid)])["bad2"]
+    assert split["bad_inconsistent"] + split["bad_consistent"] == pytest.approx(bad2)
+    # a second, error-free frame of 8 valid pixels counts in the pixel-weighted shares
+    both = consistency_split([(d_l, d_r, gt, valid), (d_r, d_r, np.full((1, 8), 2.0), np.ones((1, 8), bool))])
+    assert both["bad_consistent"] == pytest.approx(100 / 15)
+    # holes (NaN predictions) are inconsistent and bad
+    holes = consistency_split([(np.full((1, 4), np.nan), np.full((1, 4), 1.0), np.ones((1, 4)), np.ones((1, 4), bool))])
+    assert holes == {"inconsistent": 100.0, "bad_inconsistent": 100.0, "bad_consistent": 0.0}

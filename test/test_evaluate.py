@@ -52,3 +52,28 @@ def test_unknown_dataset_root_is_one_clear_error(tmp_path: Path):
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "nowhere" in proc.stderr
+
+
+def test_evaluate_without_postprocessing_splits_errors_by_consistency():
+    from lrcr_ros.eval.evaluate import POSTPROCESS_OFF, evaluate_row
+    from lrcr_ros.eval.metrics import consistency_split
+    from lrcr_ros.eval.table import TableRow, markdown_table
+
+    frames = load_frames("synthetic", None, 1, "64x128")
+    row = TableRow("WTA + SGM", "mccnn_sgm")
+    raw, _ = evaluate_row(row, frames, 1, "all", False, postprocess="none")
+    post, _ = evaluate_row(row, frames, 1, "all", False, postprocess="preset")
+    # the raw row is the pipeline with its post-processing switched off, and its split adds up to its bad-2
+    pipe = StereoPipeline.from_model("mccnn_sgm")
+    pipe.set_postprocess(**POSTPROCESS_OFF)
+    f = frames[0]
+    res = pipe(f.left, f.right)
+    assert np.isclose(raw[0].metrics["bad2"], pooled_metrics([(res.disparity, f.disparity, f.valid)])["bad2"])
+    split = raw[0].extra
+    assert split == consistency_split([(res.disparity, res.disparity_right, f.disparity, f.valid)])
+    assert np.isclose(split["bad_inconsistent"] + split["bad_consistent"], raw[0].metrics["bad2"])
+    assert 0 < split["inconsistent"] < 100
+    # the preset row keeps its post-processing (left-right check and fill, weighted median): another result
+    assert post[0].extra == {} and post[0].metrics["bad2"] != raw[0].metrics["bad2"]
+    md = markdown_table(raw + post, False, "all")
+    assert "L-R inconsistent px %" in md and md.count("\n| WTA + SGM |") == 2

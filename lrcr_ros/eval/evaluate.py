@@ -10,12 +10,15 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .metrics import pooled_metrics
+from .metrics import consistency_split, pooled_metrics
 from .sgbm import sgbm_disparity
 from .table import PAPER_ROWS, ResultRow, TableRow, markdown_table
 
 SYNTHETIC_TEST_SEED = 1_000_000_000  # the synthetic test split: never among the training seeds
 DATASETS = ("motorcycle", "synthetic", "kitti2015", "middlebury2014", "sceneflow")
+POSTPROCESS_MODES = ("preset", "none")
+# switched off by --postprocess none (the parabola sub-pixel read-out stays: it is part of the read-out)
+POSTPROCESS_OFF = {"lr_check": False, "median": False, "bilateral": False, "weighted_median": False}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -28,6 +31,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=5, help="recurrent steps for the recurrent rows")
     p.add_argument("--mask", choices=("all", "noc"), default="all",
                    help="all: every pixel with ground truth; noc: non-occluded ones (where the set has them)")
+    p.add_argument("--postprocess", choices=POSTPROCESS_MODES, default="preset",
+                   help="preset: every row with its preset's post-processing (left-right check and fill, filters); "
+                        "none: the read-out alone (winner + parabola sub-pixel), as in the paper, plus where the "
+                        "errors are (pixels that fail the left-right check or not)")
     p.add_argument("--benchmark", help="benchmark.json to join latencies with accuracies (accuracy-latency plot)")
     p.add_argument("--figure-frame", type=int, default=0, help="frame shown in the per-step figure")
     p.add_argument("--output", default="out/evaluate", help="folder for table1.md/.json and figures")
@@ -61,33 +68,46 @@ def _mask(sample, which: str) -> np.ndarray:
     return sample.valid
 
 
-def evaluate_row(row: TableRow, frames: list, steps: int, mask: str, d1: bool
+def evaluate_row(row: TableRow, frames: list, steps: int, mask: str, d1: bool, postprocess: str = "preset"
                  ) -> tuple[list[ResultRow], dict]:
-    """Pooled metrics of one method (per step when recurrent) and what the figures need of the first frame."""
+    """Pooled metrics of one method (per step when recurrent) and what the figures need of the first frame.
+
+    ``postprocess="none"`` reads every step out without post-processing and adds, per step, where its >2 px
+    errors are (:func:`consistency_split`: pixels failing the left-right check, or not) in ``ResultRow.extra``.
+    """
     from ..pipeline import StereoPipeline
 
     pipe = StereoPipeline.from_model(row.model)
+    raw = postprocess == "none"
+    if raw:
+        pipe.set_postprocess(**POSTPROCESS_OFF)
     per_step: dict[int, list] = {}
+    splits: dict[int, list] = {}
     times, keep = [], {}
     for i, s in enumerate(frames):
         t0 = time.perf_counter()
-        res = pipe(s.left, s.right, keep_steps=row.recurrent, right_view=False,
+        res = pipe(s.left, s.right, keep_steps=row.recurrent, right_view=raw,
                    steps=steps if row.recurrent else None)
         times.append((time.perf_counter() - t0) * 1000.0)
         gt, valid = s.disparity, _mask(s, mask)
-        preds = [st.disparity for st in res.steps] if row.recurrent else [res.disparity]
-        for k, pred in enumerate(preds, start=1):
+        views = [(st.disparity, st.disparity_right) for st in res.steps] if row.recurrent else \
+            [(res.disparity, res.disparity_right)]
+        for k, (pred, pred_r) in enumerate(views, start=1):
             per_step.setdefault(k, []).append((pred, gt, valid))
+            if raw:
+                splits.setdefault(k, []).append((pred, pred_r, gt, valid))
         if i == 0:
-            keep = {"disparities": preds, "attentions": [st.attention for st in res.steps] or [res.attention]}
+            keep = {"disparities": [v[0] for v in views],
+                    "attentions": [st.attention for st in res.steps] or [res.attention]}
     ms = float(np.mean(times))
-    out = [ResultRow(row.label, row.model, k if row.recurrent else None, pooled_metrics(v, d1), ms)
+    out = [ResultRow(row.label, row.model, k if row.recurrent else None, pooled_metrics(v, d1), ms,
+                     consistency_split(splits[k]) if raw else {})
            for k, v in sorted(per_step.items())]
     return out, keep
 
 
 def preset_summary(benchmark_json: Path, results: list[ResultRow], frames: list, mask: str, d1: bool,
-                   out_dir: Path, size: str = "640x480") -> str:
+                   out_dir: Path, size: str = "640x480", postprocess: str = "preset") -> str:
     """Every benchmarked preset's accuracy (on these frames) beside its latency and memory at ``size``:
     ``presets.md`` and ``accuracy_latency.png``. Presets not among the table's rows are evaluated here."""
     from .figures import plot_accuracy_latency
@@ -102,7 +122,7 @@ def preset_summary(benchmark_json: Path, results: list[ResultRow], frames: list,
     rows = []
     for name, e in entries.items():
         if name not in final:
-            final[name] = evaluate_row(TableRow(name, name), frames, 1, mask, d1)[0][-1].metrics
+            final[name] = evaluate_row(TableRow(name, name), frames, 1, mask, d1, postprocess)[0][-1].metrics
         rows.append((name, e.get("description", ""), final[name], e["median_ms"], e.get("peak_mb")))
     sgbm_ms = [e["sgbm_ms"] for e in entries.values() if e.get("sgbm_ms")]
     lines = [f"## Presets: accuracy against latency ({size}, {bench.get('machine', {}).get('cpu', '?')}, "
@@ -142,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     first_frame: dict[str, dict] = {}
     for row in rows:
         try:
-            res, keep = evaluate_row(row, frames, args.steps, args.mask, d1)
+            res, keep = evaluate_row(row, frames, args.steps, args.mask, d1, args.postprocess)
         except InputError as exc:
             skipped.append(f"{row.label} ({row.model}): {exc}")
             continue
@@ -162,14 +182,17 @@ def run(args: argparse.Namespace) -> int:
                              pooled_metrics(sgbm_preds, d1), float(np.mean(sgbm_ms))))
     mask_text = ("all pixels with finite ground truth" if args.mask == "all" else "non-occluded pixels") + \
         f", {args.dataset} ({len(frames)} frame{'s' if len(frames) != 1 else ''}), at the input resolution; " \
-        "predictions are dense (no holes)"
+        "predictions are dense (no holes)" + \
+        ("; no post-processing (read-out with parabola sub-pixel only)" if args.postprocess == "none" else "")
     md = f"# Table 1 on {args.dataset}\n\n" + markdown_table(results, d1, mask_text)
     if skipped:
         md += "\nSkipped rows: " + "; ".join(skipped) + "\n"
     (out_dir / "table1.md").write_text(md)
     (out_dir / "table1.json").write_text(json.dumps({
-        "dataset": args.dataset, "frames": len(frames), "mask": mask_text, "skipped": skipped,
-        "rows": [{"label": r.label, "model": r.model, "step": r.step, "ms": r.ms, **r.metrics} for r in results]},
+        "dataset": args.dataset, "frames": len(frames), "mask": mask_text, "postprocess": args.postprocess,
+        "skipped": skipped,
+        "rows": [{"label": r.label, "model": r.model, "step": r.step, "ms": r.ms, **r.metrics,
+                  **({"errors_by_consistency": r.extra} if r.extra else {})} for r in results]},
         indent=2))
     series = {r.label: [] for r in rows if r.recurrent}
     flat = {}
@@ -188,14 +211,17 @@ def run(args: argparse.Namespace) -> int:
         if idx != 0:  # recompute for the chosen frame
             from ..pipeline import StereoPipeline
 
-            res = StereoPipeline.from_model(fig_model)(s.left, s.right, keep_steps=True, right_view=False,
-                                                      steps=args.steps)
+            fig_pipe = StereoPipeline.from_model(fig_model)
+            if args.postprocess == "none":
+                fig_pipe.set_postprocess(**POSTPROCESS_OFF)
+            res = fig_pipe(s.left, s.right, keep_steps=True, right_view=False, steps=args.steps)
             keep = {"disparities": [st.disparity for st in res.steps], "attentions": [st.attention for st in res.steps]}
         plot_steps_figure(s.left, keep["disparities"], keep["attentions"], s.disparity, _mask(s, args.mask),
                           s.max_disparity or max_disp, out_dir / "figure4_steps.png",
                           f"{fig_model} on {s.name or args.dataset}")
     if args.benchmark:
-        presets_md = preset_summary(Path(args.benchmark), results, frames, args.mask, d1, out_dir)
+        presets_md = preset_summary(Path(args.benchmark), results, frames, args.mask, d1, out_dir,
+                                    postprocess=args.postprocess)
         md += "\n" + presets_md
     print(md)
     print(f"wrote {out_dir / 'table1.md'}, {out_dir / 'table1.json'} and figures in {out_dir}")

@@ -74,3 +74,43 @@ def pooled_metrics(per_frame: list[tuple[np.ndarray, np.ndarray, np.ndarray]], d
     if d1:
         out["d1"] = float(((err > 3.0) & (err > 0.05 * np.abs(g))).mean() * 100.0) if err.size else float("nan")
     return out
+
+
+def left_right_consistent(disp_left: np.ndarray, disp_right: np.ndarray, threshold: float = 1.0) -> np.ndarray:
+    """Pixels of the left view whose disparity agrees with the right view's, seen from the left:
+    ``|D_L(x) - D_R(x - D_L(x))| <= threshold`` (linear along the row, clamped at the border; SPEC section 2).
+    Holes (non-finite values) in either map are inconsistent."""
+    import torch
+
+    from ..model.comparative import induced_disparities
+
+    if disp_left.shape != disp_right.shape:
+        raise ValueError(f"left and right disparities differ in shape: {disp_left.shape} vs {disp_right.shape}")
+    left = np.asarray(disp_left, np.float32)
+    right = np.asarray(disp_right, np.float32)
+    d_l = torch.from_numpy(np.nan_to_num(left, nan=0.0, posinf=0.0, neginf=0.0))[None, None]
+    d_r = torch.from_numpy(np.nan_to_num(right, nan=np.inf, posinf=np.inf, neginf=np.inf))[None, None]
+    induced = induced_disparities(d_l, d_r)[0][0, 0].numpy()
+    return np.isfinite(left) & (np.abs(left - induced) <= threshold)
+
+
+def consistency_split(per_frame: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+                      threshold: float = 2.0, consistency: float = 1.0) -> dict[str, float]:
+    """Where the errors are, pooled over (pred_left, pred_right, gt, valid) frames, as percentages of all valid
+    pixels: ``inconsistent`` (pixels failing the left-right check at ``consistency`` px, what a left-right
+    check would refill), ``bad_inconsistent`` and ``bad_consistent`` (pixels with error > ``threshold`` among
+    them; the two add up to the bad-``threshold`` rate)."""
+    n = inconsistent = bad_in = bad_con = 0
+    for pred_l, pred_r, gt, valid in per_frame:
+        mask = valid & np.isfinite(gt)
+        cons = left_right_consistent(pred_l, pred_r, consistency)
+        err = np.abs(np.asarray(pred_l, np.float64) - gt)
+        bad = ~(err <= threshold)  # holes (NaN) are bad
+        n += int(mask.sum())
+        inconsistent += int((mask & ~cons).sum())
+        bad_in += int((mask & ~cons & bad).sum())
+        bad_con += int((mask & cons & bad).sum())
+    if n == 0:
+        return {"inconsistent": float("nan"), "bad_inconsistent": float("nan"), "bad_consistent": float("nan")}
+    return {"inconsistent": 100.0 * inconsistent / n, "bad_inconsistent": 100.0 * bad_in / n,
+            "bad_consistent": 100.0 * bad_con / n}
