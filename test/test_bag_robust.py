@@ -245,3 +245,18 @@ def test_existing_output_is_never_replaced_silently(bag: Path, tmp_path: Path, p
     again = evaluate_bag(bag, tmp_path / "eval", model=preset, progress=False, frames=2, sgbm=False,
                          overwrite=True)
     assert again["frames"]["evaluated"] == 2
+
+
+def test_camera_info_of_another_size_gives_no_calibration_and_a_note(tmp_path: Path, frames: list[SourceFrame],
+                                                                     preset: str) -> None:
+    wrong = M.camera_info_message(frames[1].camera, "right", 2 * H, 2 * W, T0 + 10**8, M.RIGHT_FRAME)
+    _write_custom(tmp_path / "b", frames[:2], replace={(1, "right_info"): wrong})
+    with open_bag(tmp_path / "b") as b:
+        decoded = list(iter_frames(b, plan_frames(b, resolve_topics(b))))
+    assert decoded[0].calibration.valid and decoded[0].calibration_problem is None
+    assert not decoded[1].calibration.valid
+    assert decoded[1].calibration_problem == (f"right camera_info describes a {2 * W}x{2 * H} image "
+                                              f"({2 * W}x{2 * H}) but the images are {W}x{H}")
+    report = evaluate_bag(tmp_path / "b", tmp_path / "out", model=preset, progress=False, sgbm=False)
+    assert report["frames"]["evaluated"] == 2  # the disparity is still evaluated
+    assert any("right camera_info describes" in n and "(1 frame)" in n for n in report["notes"])

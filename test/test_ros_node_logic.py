@@ -114,3 +114,23 @@ def test_exact_sync_and_bounded_hand_off(context, tiny, pair):
         assert node.worker.dropped == 10 - len(published)
         assert len(published) <= 3
         assert max(node.sync.pending().values()) <= 2
+
+
+def test_camera_info_of_another_size_publishes_disparity_without_calibration(context, tiny, pair):
+    with node_with(context, model=str(tiny), threads=1, **{"publish.depth": True}) as node:
+        st = stamp(3)
+        li, ri = camera_infos(st, 2 * W, 2 * H)  # full-resolution infos with half-size images
+        node._received("left_info", li)
+        node._received("right_info", ri)
+        node._received("left_image", image_msg(pair[0], "rgb8", st, FRAME_LEFT))
+        node._received("right_image", image_msg(pair[1], "rgb8", st, FRAME_RIGHT))
+        wait_idle(node)
+        feed(node, pair, stamp(4))  # matching infos: calibrated again
+        wait_idle(node)
+        first, second = node.pub_disparity.messages
+        assert (first.f, first.t) == (0.0, 0.0) and disparity_array(first).shape == (H, W)
+        assert second.f == FOCAL
+        assert [m.header.stamp.sec for m in node.pub_depth.messages] == [4]
+        snap = node.stats.snapshot()
+        assert snap.errors["camera_info_mismatch"] == 1
+        assert f"describes a {2 * W}x{2 * H} image" in snap.last_error

@@ -321,3 +321,30 @@ def test_split_ros_args():
     assert own == ["--duration", "3", "--x"]
     assert ros == ["--ros-args", "-p", "a:=1", "--params-file", "f.yaml", "--ros-args", "-r", "__node:=n"]
     assert split_ros_args(["--help"]) == (["--help"], [])
+
+
+def test_camera_info_size_must_match_the_images():
+    from sensor_msgs.msg import CameraInfo
+
+    from lrcr_ros.ros.disparity_fields import calibration_for_images, camera_info_size_problem
+
+    p_right = [500.0, 0.0, 320.0, -100.0, 0.0, 500.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    info = CameraInfo(width=640, height=480)
+    info.p = p_right
+    assert camera_info_size_problem(info, 480, 640, "left") is None
+    assert camera_info_size_problem(info, 240, 320, "right") == \
+        "right camera_info describes a 640x480 image (640x480) but the images are 320x240"
+    info.binning_x = info.binning_y = 2  # REP 104: binned images are smaller by the binning
+    assert camera_info_size_problem(info, 240, 320, "left") is None
+    info.roi.width, info.roi.height = 200, 100  # a region of interest, binned
+    assert camera_info_size_problem(info, 50, 100, "left") is None
+    assert "(640x480, roi 200x100, binning 2x2)" in camera_info_size_problem(info, 240, 320, "left")
+    assert camera_info_size_problem(CameraInfo(), 10, 20, "left") is None  # no size: no claim to check
+    assert camera_info_size_problem(None, 10, 20, "left") is None
+
+    good = CameraInfo(width=640, height=480)
+    good.p = p_right
+    calib, problem = calibration_for_images(good, good, 480, 640)
+    assert problem is None and (calib.f, calib.t) == (500.0, pytest.approx(0.2))
+    calib, problem = calibration_for_images(good, good, 240, 320)
+    assert not calib.valid and problem.startswith("left camera_info describes a 640x480 image")

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..ros.disparity_fields import StereoCalibration
+from ..ros.disparity_fields import StereoCalibration, calibration_for_images
 from ..ros.image_codec import decode_image_message
 from . import messages as M
 from .source import BagSource
@@ -216,6 +216,7 @@ class Frame:
     gt: np.ndarray | None = None
     gt_valid: np.ndarray | None = None
     error: str | None = None
+    calibration_problem: str | None = None  # camera_info of another size: calibration is f = t = 0
 
     @property
     def has_gt(self) -> bool:
@@ -270,9 +271,8 @@ def _make_frame(index: int, stamp: int, entry: dict[str, Any], plan: FramePlan, 
     left_msg, right_msg = entry["left"], entry["right"]
     li = infos["left_info"].get(plan.left_info_stamp.get(stamp, -1))
     ri = infos["right_info"].get(plan.right_info_stamp.get(stamp, -1))
-    calib = StereoCalibration.from_infos(li, ri)
     frame = Frame(index, stamp, np.zeros((0, 0), np.uint8), np.zeros((0, 0), np.uint8), "gray",
-                  left_msg.header.frame_id, right_msg.header.frame_id, calib)
+                  left_msg.header.frame_id, right_msg.header.frame_id, StereoCalibration(0.0, 0.0))
     try:
         left = decode_image_message(left_msg)
         right = decode_image_message(right_msg)
@@ -288,6 +288,7 @@ def _make_frame(index: int, stamp: int, entry: dict[str, Any], plan: FramePlan, 
     else:
         right_pixels = right.pixels
     frame.left, frame.right, frame.channel_order = left.pixels, right_pixels, left.channel_order
+    frame.calibration, frame.calibration_problem = calibration_for_images(li, ri, *left.pixels.shape[:2])
     if "gt" in entry and gt_type is not None:
         try:
             frame.gt, frame.gt_valid = M.decode_ground_truth(entry["gt"], gt_type)

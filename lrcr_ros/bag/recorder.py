@@ -31,6 +31,7 @@ class RunRecorder:
         self.rejected: list[dict[str, Any]] = []
         self.figure_frames: list[F.FigureFrame] = []
         self.max_steps = 0
+        self.calibration_problems: dict[str, int] = {}  # problem -> frames with it
 
     def reject(self, frame: Frame, reason: str) -> None:
         self.rejected.append({"index": frame.index, "stamp": f"{frame.stamp // 10**9}.{frame.stamp % 10**9:09d}",
@@ -41,6 +42,9 @@ class RunRecorder:
             latency_ms: float | None = None) -> FrameScore:
         """Score one frame; ``disparity`` as a receiver decodes it (NaN holes), ``steps`` per recurrent step."""
         h, w = disparity.shape
+        if frame.calibration_problem:
+            self.calibration_problems[frame.calibration_problem] = \
+                self.calibration_problems.get(frame.calibration_problem, 0) + 1
         score = FrameScore(frame.index, frame.stamp, h, w, steps_run=steps_run, timings=dict(timings or {}),
                            latency_ms=latency_ms)
         sgbm = None
@@ -113,7 +117,10 @@ class RunRecorder:
                    "frame_wall_ms": time_summary([x for x in frame_wall if x is not None]),
                    "wall_s": round(wall_s, 3),
                    "frames_per_second": round(len(frames) / wall_s, 3) if wall_s > 0 and frames else None}
-        return {"tool": tool, "bag": str(bag.path), "storage": bag.storage, "notes": list(bag.notes) + (notes or []),
+        calibration_notes = [f"{problem} ({n} frame{'s' if n != 1 else ''}): f = t = 0 and no depth / points2 for "
+                             "them" for problem, n in self.calibration_problems.items()]
+        return {"tool": tool, "bag": str(bag.path), "storage": bag.storage,
+                "notes": list(bag.notes) + (notes or []) + calibration_notes,
                 "topics": plan.topics.as_dict(), "model": model, "mask": MASK,
                 "overall": {"model": self.pool.metrics("model"), "sgbm": self.pool.metrics("sgbm")},
                 "per_step": per_step,

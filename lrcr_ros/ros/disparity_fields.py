@@ -44,6 +44,42 @@ class StereoCalibration:
                                                   None if right_info is None else list(right_info.p))
 
 
+def camera_info_size_problem(info: Any | None, height: int, width: int, side: str) -> str | None:
+    """Why a sensor_msgs/CameraInfo does not describe a ``width`` x ``height`` image, or None if it does.
+
+    The expected image size is the info's region of interest (the full ``width`` x ``height`` when ``roi`` is
+    unset) divided by its ``binning_x`` / ``binning_y`` (REP 104). An info without a size (0 x 0) is not
+    checked: it carries no claim about the image.
+    """
+    if info is None:
+        return None
+    full_w, full_h = int(getattr(info, "width", 0) or 0), int(getattr(info, "height", 0) or 0)
+    if full_w == 0 or full_h == 0:
+        return None
+    roi = getattr(info, "roi", None)
+    roi_w, roi_h = (int(getattr(roi, "width", 0) or 0), int(getattr(roi, "height", 0) or 0)) if roi else (0, 0)
+    base_w, base_h = (roi_w, roi_h) if roi_w and roi_h else (full_w, full_h)
+    bin_x, bin_y = max(int(getattr(info, "binning_x", 0) or 0), 1), max(int(getattr(info, "binning_y", 0) or 0), 1)
+    want_w, want_h = base_w // bin_x, base_h // bin_y
+    if (want_w, want_h) == (width, height):
+        return None
+    how = f"{full_w}x{full_h}" + (f", roi {roi_w}x{roi_h}" if roi_w and roi_h else "") + \
+        (f", binning {bin_x}x{bin_y}" if (bin_x, bin_y) != (1, 1) else "")
+    return f"{side} camera_info describes a {want_w}x{want_h} image ({how}) but the images are {width}x{height}"
+
+
+def calibration_for_images(left_info: Any | None, right_info: Any | None, height: int, width: int
+                           ) -> tuple[StereoCalibration, str | None]:
+    """The calibration of a ``width`` x ``height`` stereo pair from its camera_info messages, and the problem
+    if they describe images of another size: then f = t = 0 (disparity stays right; depth and points2, which
+    would be wrong by the size ratio, are not made), as without camera_info."""
+    for info, side in ((left_info, "left"), (right_info, "right")):
+        problem = camera_info_size_problem(info, height, width, side)
+        if problem:
+            return StereoCalibration(0.0, 0.0), problem
+    return StereoCalibration.from_infos(left_info, right_info), None
+
+
 @dataclass(frozen=True)
 class ValidWindow:
     x_offset: int

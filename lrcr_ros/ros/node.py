@@ -71,7 +71,7 @@ def _build_node_class():
     from ..pipeline import StereoPipeline, to_gray
     from . import messages
     from .diagnostics import NodeStats, Throttle, diagnostic_array, status_level
-    from .disparity_fields import StereoCalibration
+    from .disparity_fields import calibration_for_images
     from .image_codec import ImageError, decode_image_message
     from .outputs import FrameIds, OutputSelection, PipelineFacts, build_outputs
     from .params import STATIC_PARAMS, declare, live_params
@@ -285,8 +285,12 @@ def _build_node_class():
 
         def _publish(self, pair: StereoSet, result: Any, gray_left: np.ndarray, h: int, w: int,
                      live: dict[str, Any]) -> None:
-            calib = StereoCalibration.from_infos(pair.left_info, pair.right_info)
-            if not calib.valid:
+            calib, problem = calibration_for_images(pair.left_info, pair.right_info, h, w)
+            if problem:
+                self.stats.error("camera_info_mismatch", problem)
+                self._warn_once("camera_info_mismatch", f"{problem}: publishing disparity with f = t = 0 and no "
+                                "depth / points2 until they match (resized images need a matching camera_info)")
+            elif not calib.valid:
                 self._warn_once("no_camera_info", "no usable camera_info (right P matrix) with the images: "
                                 "publishing disparity with f = t = 0; depth and points2 need camera_info")
             publishers = self._output_publishers()
