@@ -56,6 +56,27 @@ def test_bad_checkpoints_give_one_clear_error(tmp_path):
         StereoPipeline.from_model(str(tmp_path / "missing.pt"))
 
 
+class _RunsCodeWhenUnpickled:
+    ran = False
+
+    def __reduce__(self):
+        return (_mark_ran, ())
+
+
+def _mark_ran():
+    _RunsCodeWhenUnpickled.ran = True
+    return {}
+
+
+def test_a_checkpoint_with_python_objects_is_refused_without_running_them(tmp_path):
+    path = tmp_path / "evil.pt"
+    torch.save({"format": "lrcr_ros/1", "preset": _RunsCodeWhenUnpickled(), "cost_net": None, "lrcr": None}, path)
+    with pytest.raises(InputError, match="holds Python objects besides plain data") as info:
+        StereoPipeline.from_model(str(path))
+    assert "\n" not in str(info.value)
+    assert not _RunsCodeWhenUnpickled.ran
+
+
 def test_mismatched_weights_are_refused(tmp_path):
     path, model = _save(tmp_path)
     ck = read_checkpoint(path)

@@ -211,7 +211,7 @@ def convert_mccnn_state_dict(state: dict[str, Tensor]) -> dict[str, Tensor]:
 def load_pretrained_mccnn(kind: str = "mccnn_fast", path: str | Path | None = None) -> MatchingCostNet:
     """Build an MC-CNN layout and load the wheel's (or a given file's) pretrained weights, strictly."""
     net = MatchingCostNet(CostNetSpec(kind=kind, channels=MCCNN_CHANNELS[kind]))
-    raw = torch.load(path or mccnn_weights_path(kind), map_location="cpu", weights_only=False)
+    raw = torch.load(path or mccnn_weights_path(kind), map_location="cpu", weights_only=True)
     state = raw["model"] if isinstance(raw, dict) and "model" in raw else raw
     net.load_state_dict(convert_mccnn_state_dict(state), strict=True)
     return net

@@ -203,7 +203,7 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
     start_epoch, iteration = 0, 0
     resume_path = out_dir / "resume.pt"
     if resume_path.exists():
-        state = torch.load(resume_path, map_location="cpu", weights_only=False)
+        state = torch.load(resume_path, map_location="cpu", weights_only=True)
         model.lrcr.load_state_dict(state["lrcr"])
         opt.load_state_dict(state["optimizer"])
         sched.load_state_dict(state["scheduler"])

@@ -139,7 +139,7 @@ class VolumeSet:
 
     @staticmethod
     def load(path: str | Path) -> "VolumeSet":
-        return VolumeSet(torch.load(path, weights_only=False))
+        return VolumeSet(torch.load(path, weights_only=True))
 
     def batch(self, indices: list[int], flip: list[bool] | None = None) -> VolumeBatch:
         cols: list[list[Tensor]] = [[] for _ in range(6)]
