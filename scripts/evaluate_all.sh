@@ -11,3 +11,5 @@ $PY -m lrcr_ros evaluate --dataset motorcycle --benchmark "$OUT/benchmark/benchm
     --output "$OUT/evaluate/motorcycle"
 # the same ordering on the held-out synthetic test split
 $PY -m lrcr_ros evaluate --dataset synthetic --frames 10 --synthetic-size 240x320 --output "$OUT/evaluate/synthetic"
+# the paper's protocol (no post-processing), with where the errors are (left-right consistent pixels or not)
+$PY -m lrcr_ros evaluate --dataset motorcycle --postprocess none --output "$OUT/evaluate/motorcycle_raw"
