@@ -9,20 +9,25 @@ upright cross: a horizontal segment within the horizontal arms, then the vertica
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from ..settings import from_mapping
+from ..settings import Settings
 
 ARMS = ("left", "right", "up", "down")
 _STEPS = {"left": (0, -1), "right": (0, 1), "up": (-1, 0), "down": (1, 0)}
 
 
 @dataclass
-class CBCAConfig:
+class CBCAConfig(Settings):
+    """Cross-based cost aggregation: arms by intensity and length, averaged over the cross ``iterations`` times."""
+
+    SECTION: ClassVar[str] = "cross aggregation"
+
     enabled: bool = False
     intensity: float = 0.2  # arm stops at |I(q) - I(p)| >= intensity (standardised image units)
     distance: int = 9  # arm length < distance pixels
@@ -32,13 +37,6 @@ class CBCAConfig:
     def __post_init__(self) -> None:
         if self.enabled and (self.intensity <= 0 or self.distance < 1 or self.iterations < 1 or self.chunk < 1):
             raise ValueError("cross aggregation needs intensity > 0, distance >= 1, iterations >= 1, chunk >= 1")
-
-    @staticmethod
-    def from_dict(d: dict) -> "CBCAConfig":
-        return from_mapping(CBCAConfig, d, "cross aggregation")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 def arm_lengths(image: Tensor, intensity: float, distance: int) -> dict[str, Tensor]:

@@ -1,12 +1,13 @@
 """The Left-Right Comparative Recurrent model over a pair of cost volumes."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
+from typing import ClassVar
 
 import torch
 from torch import Tensor, nn
 
-from ..settings import from_mapping
+from ..settings import Settings
 from .comparative import ComparativeBranch, consistency_error, induced_disparities
 from .convlstm import State, StackedConvLSTM
 from .disparity import local_soft_argmin, soft_argmin
@@ -15,7 +16,7 @@ VARIANTS = ("full", "wo_comp", "wo_atten", "nonrecurrent")
 
 
 @dataclass
-class LRCRConfig:
+class LRCRConfig(Settings):
     """Shape and behaviour of :class:`LRCR` (stored in checkpoints and preset files).
 
     ``hidden`` defaults to the paper's ``[D, 2D, 2D, D]`` and ``head_channels`` to ``D``. ``residual`` adds the
@@ -25,6 +26,8 @@ class LRCRConfig:
     paper's two parallel networks. ``regression`` chooses the inference read-out: ``soft`` (equation (2) over all
     disparities) or ``local`` (soft-argmin within ``local_radius`` of the winner). Training always uses ``soft``.
     """
+
+    SECTION: ClassVar[str] = "LRCR"
 
     num_disparities: int = 64
     hidden: list[int] | None = None
@@ -55,13 +58,6 @@ class LRCRConfig:
             self.head_channels = d
         if self.steps < 1:
             raise ValueError(f"steps must be at least 1, got {self.steps}")
-
-    @staticmethod
-    def from_dict(d: dict) -> "LRCRConfig":
-        return from_mapping(LRCRConfig, d, "LRCR")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass

@@ -1,7 +1,8 @@
 """Post-processing of disparity maps (the paper's "sub-pixel enhancement plus median and bilateral filtering")."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -9,14 +10,14 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from ..settings import from_mapping
+from ..settings import Settings
 
 
 LR_FILLS = ("background", "weighted_median")
 
 
 @dataclass
-class PostProcessConfig:
+class PostProcessConfig(Settings):
     """Each step is switchable; sub-pixel enhancement itself lives in :mod:`lrcr_ros.model.disparity`.
 
     ``lr_check``: pixels whose left and right disparities disagree by more than ``lr_threshold`` (working
@@ -26,6 +27,8 @@ class PostProcessConfig:
     window, weights falling with the intensity difference (``fill_sigma_intensity``, guide in [0, 1]) and the
     distance (``fill_sigma_space``): the fill follows image edges instead of running straight along the row.
     """
+
+    SECTION: ClassVar[str] = "post-processing"
 
     subpixel: bool = True
     lr_check: bool = False
@@ -53,13 +56,6 @@ class PostProcessConfig:
         if (self.weighted_median_radius < 1 or self.weighted_median_sigma_intensity <= 0
                 or self.weighted_median_sigma_space <= 0):
             raise ValueError("weighted_median_radius must be >= 1 and the weighted-median sigmas > 0")
-
-    @staticmethod
-    def from_dict(d: dict) -> "PostProcessConfig":
-        return from_mapping(PostProcessConfig, d, "post-processing")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 def median_filter(disp: np.ndarray, size: int = 5) -> np.ndarray:

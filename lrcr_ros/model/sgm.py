@@ -8,27 +8,25 @@ vectorised across the scanlines of each direction.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 from torch import Tensor
 
-from ..settings import from_mapping
+from ..settings import Settings
 
 
 @dataclass
-class SGMConfig:
+class SGMConfig(Settings):
+    """Semi-global aggregation: penalties P1 (one level) and P2 (larger jumps), optionally edge-aware."""
+
+    SECTION: ClassVar[str] = "aggregation"
+
     enabled: bool = False
     p1: float = 0.2
     p2: float = 1.0
     gradient_scale: float = 0.0  # 0: constant P2; else P2 / (1 + |dI| / gradient_scale) with dI in std units
-
-    @staticmethod
-    def from_dict(d: dict) -> "SGMConfig":
-        return from_mapping(SGMConfig, d, "aggregation")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 def _aggregate_rows(cost: Tensor, p1: float, p2: Tensor) -> Tensor:
