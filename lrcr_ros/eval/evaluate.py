@@ -183,7 +183,9 @@ def run(args: argparse.Namespace) -> int:
     mask_text = ("all pixels with finite ground truth" if args.mask == "all" else "non-occluded pixels") + \
         f", {args.dataset} ({len(frames)} frame{'s' if len(frames) != 1 else ''}), at the input resolution; " \
         "predictions are dense (no holes)" + \
-        ("; no post-processing (read-out with parabola sub-pixel only)" if args.postprocess == "none" else "")
+        ("; no post-processing (read-out with parabola sub-pixel only); L-R inconsistent: pixels with "
+         "|D_L(x) - D_R(x - D_L(x))| > 1 px, the error columns in % of all evaluated pixels"
+         if args.postprocess == "none" else "")
     md = f"# Table 1 on {args.dataset}\n\n" + markdown_table(results, d1, mask_text)
     if skipped:
         md += "\nSkipped rows: " + "; ".join(skipped) + "\n"
