@@ -16,4 +16,7 @@ lr: 0.0005
 seed: 0
 threads: 2
 real_validation: true
-data: {train_samples: 160, val_samples: 16, height: 96, width: 192, seed: 202}
+# photographs only as textures (with procedural ones 23-29 % of the visible pixels of shapes scenes are wrong
+# in the input volume, with photographs 8 %: scripts/synthetic_input_errors.py), and
+# 128x256 crops (fewer pixels without a match at the left border than 96x192)
+data: {train_samples: 160, val_samples: 16, height: 128, width: 256, seed: 202, synthetic: {photo_texture_fraction: 1.0}}
