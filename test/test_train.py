@@ -162,3 +162,35 @@ def test_peak_loss_prefers_one_sharp_peak_at_the_truth():
     p = torch.softmax(-sharp, 1)[0, :, 0, 0]
     expect = -(0.75 * torch.log(p[2]) + 0.25 * torch.log(p[3]))
     assert peak_loss(sharp, gt, valid).item() == pytest.approx(expect.item(), rel=1e-5)
+
+
+def test_loss_pixels_noc_labels_only_pixels_visible_in_the_other_view(tmp_path: Path):
+    from lrcr_ros.data.sample import StereoSample
+    from lrcr_ros.errors import InputError
+    from lrcr_ros.model.stereo_model import StereoModel
+    from lrcr_ros.train.lrcr_trainer import only_visible_labelled, training_preset, volume_set
+
+    img = np.zeros((2, 3, 3), np.uint8)
+    valid = np.array([[True, True, False], [True, True, True]])
+    noc = np.array([[True, False, True], [False, True, True]])
+    s = StereoSample(img, img, np.ones((2, 3), np.float32), valid, np.ones((2, 3), np.float32), None,
+                     valid_noc=noc, valid_noc_right=~noc)
+    narrowed = only_visible_labelled(s)
+    assert np.array_equal(narrowed.valid, valid & noc)
+    assert np.array_equal(narrowed.valid_right, ~noc)  # no right mask: every right pixel was labelled
+    assert np.array_equal(s.valid, valid)  # the original is left alone
+    assert only_visible_labelled(StereoSample(img, img, valid=valid)).valid is valid  # no noc mask: unchanged
+
+    cfg_all = load_train_config(write_config(tmp_path / "a.yaml"))
+    cfg_noc = load_train_config(tmp_path / "a.yaml", {"loss_pixels": "noc"})
+    preset = training_preset(cfg_all)
+    model = StereoModel(preset)
+    every = volume_set(model, cfg_all, preset, 2, 9, 0, 0.0, 1, False)
+    visible = volume_set(model, cfg_noc, preset, 2, 9, 0, 0.0, 1, False, cfg_noc.loss_pixels)
+    assert len(list((tmp_path / "cache").glob("volumes_*.pt"))) == 2  # cached apart
+    for a, b in zip(every.items, visible.items):
+        assert torch.equal(a[0], b[0]) and torch.equal(a[2], b[2])  # same volumes and disparities
+        for v_all, v_noc in ((a[4], b[4]), (a[5], b[5])):
+            assert bool((v_noc <= v_all).all()) and 0 < int(v_noc.sum()) < int(v_all.sum())
+    with pytest.raises(InputError, match="loss_pixels"):
+        load_train_config(tmp_path / "a.yaml", {"loss_pixels": "occluded"})

@@ -10,6 +10,7 @@ import yaml
 from ..errors import InputError
 
 STAGES = ("cost_net", "lrcr_stage1", "lrcr_stage2")
+LOSS_PIXELS = ("all", "noc")
 
 
 @dataclass
@@ -47,6 +48,9 @@ class TrainConfig:
     weight_decay: float = 0.0
     grad_clip: float = 1.0
     peak_loss_weight: float = 0.0  # add this x the cross-entropy at the true disparity to the L1 (0: the paper)
+    # which labelled pixels the LRCR's training loss counts: all (the paper) or noc, only those visible in the
+    # other view (where the data says so; validation always counts all labelled pixels)
+    loss_pixels: str = "all"
     seed: int = 0
     device: str = "cpu"
     amp: bool = False  # bf16 autocast on CUDA
@@ -71,6 +75,8 @@ class TrainConfig:
             if unknown:
                 raise InputError(f"unknown data settings: {', '.join(unknown)}")
             self.data = DataConfig(**self.data)
+        if self.loss_pixels not in LOSS_PIXELS:
+            raise InputError(f"loss_pixels must be one of {', '.join(LOSS_PIXELS)}, not {self.loss_pixels!r}")
         if self.optimizer not in ("adam", "sgd"):
             raise InputError(f"optimizer must be adam or sgd, not {self.optimizer!r}")
 

@@ -20,6 +20,7 @@ from torch import Tensor
 from torch.nn.parallel import DistributedDataParallel
 
 from ..checkpoint import read_checkpoint, write_checkpoint
+from ..data.sample import StereoSample
 from ..errors import InputError
 from ..model.lrcr import LRCR, LRCROutput
 from ..model.stereo_model import StereoModel
@@ -105,28 +106,45 @@ def training_preset(cfg: TrainConfig) -> Preset:
     return replace(preset, name=cfg.name, lrcr=lrcr, weights=None)
 
 
-def make_samples(cfg: TrainConfig, preset: Preset, n: int, seed: int, rank: int = 0):
-    """Synthetic pairs with ground truth for both views, sized by the config, seeded per rank."""
+def make_samples(cfg: TrainConfig, preset: Preset, n: int, seed: int, rank: int = 0, loss_pixels: str = "all"):
+    """Synthetic pairs with ground truth for both views, sized by the config, seeded per rank.
+
+    ``loss_pixels="noc"`` narrows each view's labelled pixels to those visible in the other view.
+    """
     from ..data.synthetic import generate_pair
 
     syn = synthetic_config(cfg, preset.max_disparity)
     base = seed * 7919 + rank * 1_000_000
-    return (generate_pair(base + i, syn) for i in range(n))
+    samples = (generate_pair(base + i, syn) for i in range(n))
+    return (only_visible_labelled(s) for s in samples) if loss_pixels == "noc" else samples
+
+
+def only_visible_labelled(sample: StereoSample) -> StereoSample:
+    """The sample with its labelled pixels (both views) narrowed to those visible in the other view."""
+    def narrowed(valid: np.ndarray | None, noc: np.ndarray | None) -> np.ndarray | None:
+        if noc is None:
+            return valid
+        return noc.copy() if valid is None else valid & noc
+
+    return replace(sample, valid=narrowed(sample.valid, sample.valid_noc),
+                   valid_right=narrowed(sample.valid_right, sample.valid_noc_right))
 
 
 def volume_set(model: StereoModel, cfg: TrainConfig, preset: Preset, n: int, data_seed: int, rank: int,
-               jitter: float, rng_seed: int, progress: bool) -> VolumeSet:
+               jitter: float, rng_seed: int, progress: bool, loss_pixels: str = "all") -> VolumeSet:
     """The volumes of ``n`` synthetic pairs, from ``cfg.cache_dir`` when a run with the same inputs made them."""
     key_fields = {"format": 1, "n": n, "data_seed": data_seed, "rank": rank, "jitter": jitter, "rng": rng_seed,
                   "height": cfg.data.height, "width": cfg.data.width, "synthetic": cfg.data.synthetic,
                   **{k: getattr(preset, k) for k in ("cost_network", "cost_head", "max_disparity", "scale",
                                                       "aggregation", "pad_borders")},
-                  **({"cross_aggregation": preset.cross_aggregation} if preset.cross_aggregation else {})}
+                  **({"cross_aggregation": preset.cross_aggregation} if preset.cross_aggregation else {}),
+                  **({"loss_pixels": loss_pixels} if loss_pixels != "all" else {})}
     key = hashlib.sha1(json.dumps(key_fields, sort_keys=True, default=str).encode()).hexdigest()[:16]
     path = Path(cfg.cache_dir) / f"volumes_{key}.pt" if cfg.cache_dir else None
     if path is not None and path.is_file():
         return VolumeSet.load(path)
-    data = VolumeSet.build(model, make_samples(cfg, preset, n, data_seed, rank), jitter, rng_seed, progress)
+    data = VolumeSet.build(model, make_samples(cfg, preset, n, data_seed, rank, loss_pixels), jitter, rng_seed,
+                           progress)
     if path is not None:
         data.save(path)
     return data
@@ -220,7 +238,8 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
     def training_set(generation: int, show_progress: bool) -> VolumeSet:
         """The pairs of one data generation (``refresh_every``): the same whether a run resumed or not."""
         return volume_set(model, cfg, preset, per_rank, cfg.data.seed + generation, info.rank,
-                          cfg.data.vertical_jitter, cfg.seed + info.rank + generation, show_progress)
+                          cfg.data.vertical_jitter, cfg.seed + info.rank + generation, show_progress,
+                          cfg.loss_pixels)
 
     train_set = training_set(start_epoch // cfg.data.refresh_every if cfg.data.refresh_every else 0,
                              progress and info.is_main)
