@@ -32,6 +32,14 @@ class StereoSample:
         """(H, W) of the pair."""
         return int(self.left.shape[0]), int(self.left.shape[1])
 
+    def visible_labelled(self, view: str = "left") -> np.ndarray | None:
+        """Labelled pixels of ``view`` that are visible in the other view: ``valid & valid_noc`` (either alone
+        where the other is unknown, None where both are)."""
+        valid, noc = (self.valid, self.valid_noc) if view == "left" else (self.valid_right, self.valid_noc_right)
+        if noc is None or valid is None:
+            return valid if noc is None else noc
+        return valid & noc
+
     @property
     def has_ground_truth(self) -> bool:
         """Whether the left disparity is known somewhere."""

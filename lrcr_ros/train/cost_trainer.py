@@ -32,7 +32,7 @@ def sample_patch_triplets(sample: StereoSample, n: int, rng: np.random.Generator
     gl = standardise(to_gray(sample.left))
     gr = standardise(to_gray(sample.right))
     h, w = gl.shape
-    mask = sample.valid_noc if sample.valid_noc is not None else sample.valid
+    mask = sample.visible_labelled("left")
     assert sample.disparity is not None and mask is not None
     ys, xs = np.nonzero(mask[HALF:h - HALF, HALF:w - HALF])
     ys, xs = ys + HALF, xs + HALF

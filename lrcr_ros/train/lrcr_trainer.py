@@ -121,13 +121,7 @@ def make_samples(cfg: TrainConfig, preset: Preset, n: int, seed: int, rank: int 
 
 def only_visible_labelled(sample: StereoSample) -> StereoSample:
     """The sample with its labelled pixels (both views) narrowed to those visible in the other view."""
-    def narrowed(valid: np.ndarray | None, noc: np.ndarray | None) -> np.ndarray | None:
-        if noc is None:
-            return valid
-        return noc.copy() if valid is None else valid & noc
-
-    return replace(sample, valid=narrowed(sample.valid, sample.valid_noc),
-                   valid_right=narrowed(sample.valid_right, sample.valid_noc_right))
+    return replace(sample, valid=sample.visible_labelled("left"), valid_right=sample.visible_labelled("right"))
 
 
 def volume_set(model: StereoModel, cfg: TrainConfig, preset: Preset, n: int, data_seed: int, rank: int,
