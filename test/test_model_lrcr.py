@@ -215,3 +215,25 @@ def test_keep_costs_false_keeps_only_the_last_step_cost():
         last = model(vl, vr, keep_costs=False)
     assert len(every.costs_left) == 3 and len(last.costs_left) == 1 == len(last.costs_right)
     assert torch.equal(last.cost_left, every.cost_left) and torch.equal(last.disp_left[-1], every.disp_left[-1])
+
+
+@pytest.mark.parametrize("share_views", [False, True])
+def test_accumulate_adds_each_step_to_the_previous_one(share_views: bool) -> None:
+    """With a head that outputs a constant c, step t's cost is scale x input + c (independent corrections) or
+    scale x input + t x c (accumulate: successive updates); both views, both layouts."""
+    vol_l, vol_r = _volumes(12)
+    outs = {}
+    for accumulate in (False, True):
+        model = _model(12, steps=3, residual=True, accumulate=accumulate, share_views=share_views).eval()
+        c = torch.linspace(-1.0, 1.0, D)
+        with torch.no_grad():
+            for view in model.views:
+                view.head[-1].bias.copy_(c)
+            outs[accumulate] = model(vol_l, vol_r)
+        scale = float(model.views[0].cost_scale.detach())
+        for t in range(3):
+            n = t + 1 if accumulate else 1
+            for cost, vol in ((outs[accumulate].costs_left[t], vol_l), (outs[accumulate].costs_right[t], vol_r)):
+                torch.testing.assert_close(cost, scale * vol + n * c.view(1, D, 1, 1), atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="accumulate needs residual"):
+        LRCRConfig(num_disparities=D, accumulate=True, residual=False)

@@ -16,7 +16,7 @@ import yaml
 from lrcr_ros.checkpoint import read_checkpoint
 from lrcr_ros.pipeline import StereoPipeline
 from lrcr_ros.train.config import load_train_config
-from lrcr_ros.train.lrcr_trainer import masked_l1, train_lrcr
+from lrcr_ros.train.lrcr_trainer import masked_l1, step_weights, train_lrcr
 
 TINY_PRESET = {
     "name": "tiny", "cost_network": {"kind": "mccnn_fast", "weights": "pretrained"}, "cost_head": "fast",
@@ -44,6 +44,17 @@ def test_masked_l1_counts_only_labelled_pixels():
     gt = torch.tensor([[[[0.0, 4.0, 0.0]]]])
     valid = torch.tensor([[[[True, True, False]]]])
     assert masked_l1(pred, gt, valid).item() == pytest.approx(1.5)
+
+
+def test_step_weights_are_the_paper_mean_or_favour_later_steps(tmp_path: Path):
+    torch.testing.assert_close(step_weights(4), torch.full((4,), 0.25))
+    w = step_weights(3, 0.5)  # 0.25, 0.5, 1 normalised
+    torch.testing.assert_close(w, torch.tensor([0.25, 0.5, 1.0]) / 1.75)
+    assert float(w.sum()) == pytest.approx(1.0)
+    from lrcr_ros.errors import InputError
+
+    with pytest.raises(InputError, match="step_gamma"):
+        load_train_config(write_config(tmp_path / "a.yaml"), {"step_gamma": 0.0})
 
 
 def test_two_stages_train_resume_and_load(tmp_path: Path):

@@ -23,7 +23,9 @@ class LRCRConfig(Settings):
     input cost volume (times a learned scale) to the head's output, so step 1 starts from the raw volume's
     estimate; the paper presets leave it off. ``share_views`` runs the right view through the left view's weights
     on horizontally flipped volumes (a flipped right volume is a left volume of the mirrored pair); off gives the
-    paper's two parallel networks. ``regression`` chooses the inference read-out: ``soft`` (equation (2) over all
+    paper's two parallel networks. ``accumulate`` (with ``residual``) adds each step after the first to the
+    previous step's cost tensor instead of the input volume, so the steps are successive updates (as RAFT's)
+    rather than independent corrections of the same input. ``regression`` chooses the inference read-out: ``soft`` (equation (2) over all
     disparities) or ``local`` (soft-argmin within ``local_radius`` of the winner). Training always uses ``soft``.
     """
 
@@ -36,6 +38,7 @@ class LRCRConfig(Settings):
     steps: int = 5
     variant: str = "full"
     residual: bool = False
+    accumulate: bool = False
     share_views: bool = False
     comparative_channels: int = 16
     regression: str = "soft"
@@ -56,6 +59,8 @@ class LRCRConfig(Settings):
             self.hidden = [d, 2 * d, 2 * d, d]
         if self.head_channels is None:
             self.head_channels = d
+        if self.accumulate and not self.residual:
+            raise ValueError("accumulate needs residual: true (it adds each step's output to the previous one)")
         if self.steps < 1:
             raise ValueError(f"steps must be at least 1, got {self.steps}")
 
@@ -105,11 +110,13 @@ class ViewNetwork(nn.Module):
             nn.init.zeros_(self.head[-1].weight)
             nn.init.zeros_(self.head[-1].bias)
 
-    def forward(self, cost: Tensor, error: Tensor, state: list[State] | None) -> tuple[Tensor, list[State]]:
+    def forward(self, cost: Tensor, error: Tensor, state: list[State] | None,
+                previous: Tensor | None = None) -> tuple[Tensor, list[State]]:
+        """The refined cost tensor; a residual head adds ``previous`` (the last step's) or the scaled input."""
         h, state = self.lstm(torch.cat([cost, error], dim=1), state)
         out = self.head(h)
         if self.residual:
-            out = out + self.cost_scale * cost
+            out = out + (self.cost_scale * cost if previous is None else previous)
         return out, state
 
 
@@ -126,16 +133,19 @@ class LRCR(nn.Module):
             if cfg.variant == "full" else [])
 
     # -- helpers for the two layouts (shared weights on flipped right views, or two networks) -----------------
-    def _run_views(self, cost_l: Tensor, cost_r: Tensor, err_l: Tensor, err_r: Tensor, states):
+    def _run_views(self, cost_l: Tensor, cost_r: Tensor, err_l: Tensor, err_r: Tensor, states,
+                   previous: tuple[Tensor, Tensor] | None = None):
         if self.cfg.share_views:
             b = cost_l.shape[0]
             cost = torch.cat([cost_l, cost_r.flip(-1)], 0)
             err = torch.cat([err_l, err_r.flip(-1)], 0)
-            out, states = self.views[0](cost, err, states)
+            prev = None if previous is None else torch.cat([previous[0], previous[1].flip(-1)], 0)
+            out, states = self.views[0](cost, err, states, prev)
             return out[:b], out[b:].flip(-1), states
         st_l, st_r = states if states is not None else (None, None)
-        out_l, st_l = self.views[0](cost_l, err_l, st_l)
-        out_r, st_r = self.views[1](cost_r, err_r, st_r)
+        prev_l, prev_r = previous if previous is not None else (None, None)
+        out_l, st_l = self.views[0](cost_l, err_l, st_l, prev_l)
+        out_r, st_r = self.views[1](cost_r, err_r, st_r, prev_r)
         return out_l, out_r, (st_l, st_r)
 
     def _compare(self, d_l: Tensor, d_r: Tensor, i_l: Tensor, i_r: Tensor) -> tuple[Tensor, Tensor]:
@@ -182,8 +192,11 @@ class LRCR(nn.Module):
         err_r = cost_left.new_zeros((b, 1, h, w))
         states = None
         out = LRCROutput()
+        previous = None
         for _ in range(steps):
-            c_l, c_r, states = self._run_views(cost_left, cost_right, err_l, err_r, states)
+            c_l, c_r, states = self._run_views(cost_left, cost_right, err_l, err_r, states, previous)
+            if cfg.accumulate:
+                previous = (c_l, c_r)
             d_l, d_r = self.read_out(c_l), self.read_out(c_r)
             err_l, err_r = self.error_maps(d_l, d_r)
             out.disp_left.append(d_l)

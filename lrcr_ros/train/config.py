@@ -51,6 +51,9 @@ class TrainConfig:
     # which labelled pixels the LRCR's training loss counts: all (the paper) or noc, only those visible in the
     # other view (where the data says so; validation always counts all labelled pixels)
     loss_pixels: str = "all"
+    # weight of step t of T in the loss: step_gamma ** (T - t), normalised to sum 1 (1.0: the paper's equal
+    # weights; below 1 the later steps count more, as RAFT's 0.8)
+    step_gamma: float = 1.0
     seed: int = 0
     device: str = "cpu"
     amp: bool = False  # bf16 autocast on CUDA
@@ -77,6 +80,8 @@ class TrainConfig:
             self.data = DataConfig(**self.data)
         if self.loss_pixels not in LOSS_PIXELS:
             raise InputError(f"loss_pixels must be one of {', '.join(LOSS_PIXELS)}, not {self.loss_pixels!r}")
+        if not 0.0 < self.step_gamma <= 1.0:
+            raise InputError(f"step_gamma must be in (0, 1], not {self.step_gamma!r}")
         if self.optimizer not in ("adam", "sgd"):
             raise InputError(f"optimizer must be adam or sgd, not {self.optimizer!r}")
 

@@ -74,6 +74,12 @@ def step_losses(out: "StepOutputs", batch: VolumeBatch, peak_weight: float = 0.0
     return losses
 
 
+def step_weights(steps: int, gamma: float = 1.0) -> Tensor:
+    """Loss weight of each of ``steps`` recurrent steps: ``gamma ** (steps - t)``, normalised to sum 1."""
+    w = torch.tensor([gamma ** (steps - t) for t in range(1, steps + 1)], dtype=torch.float64)
+    return (w / w.sum()).float()
+
+
 StepOutputs = tuple[tuple[Tensor, ...], tuple[Tensor, ...], tuple[Tensor, ...], tuple[Tensor, ...]]
 
 
@@ -260,7 +266,7 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
             batch = batch.to(device)
             with torch.autocast(device_type="cuda", dtype=torch.bfloat16, enabled=use_amp):
                 losses = step_losses(lrcr(batch.vol_l, batch.vol_r, steps), batch, cfg.peak_loss_weight)
-                loss = torch.stack(losses).mean()
+                loss = (torch.stack(losses) * step_weights(len(losses), cfg.step_gamma).to(device)).sum()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.grad_clip:
