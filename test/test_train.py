@@ -68,9 +68,11 @@ def test_two_stages_train_resume_and_load(tmp_path: Path):
     assert (tmp_path / "run1" / "curves.png").stat().st_size > 0
 
     cfg2 = load_train_config(write_config(tmp_path / "s2.yaml", stage="lrcr_stage2", name="t2", steps=2,
-                                          output=str(tmp_path / "run2"), init_from=str(last1)))
+                                          output=str(tmp_path / "run2"), init_from=str(last1),
+                                          lrcr={"accumulate": True}, step_gamma=0.8))
     last2 = train_lrcr(cfg2, progress=False)
     ck2 = read_checkpoint(last2)
+    assert ck2["preset"]["lrcr"]["accumulate"] is True  # the config's LRCR settings over the preset's
     # stage 2 starts from stage 1: the input weights moved, but started from stage 1's values
     w1 = ck1["lrcr"]["views.0.lstm.layers.0.conv_x.weight"]
     w2 = ck2["lrcr"]["views.0.lstm.layers.0.conv_x.weight"]
@@ -205,3 +207,17 @@ def test_loss_pixels_noc_labels_only_pixels_visible_in_the_other_view(tmp_path: 
             assert bool((v_noc <= v_all).all()) and 0 < int(v_noc.sum()) < int(v_all.sum())
     with pytest.raises(InputError, match="loss_pixels"):
         load_train_config(tmp_path / "a.yaml", {"loss_pixels": "occluded"})
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parents[1] / "config" / "train").glob("*.yaml")),
+                         ids=lambda p: p.stem)
+def test_every_committed_training_config_loads(path: Path):
+    """Each config/train/*.yaml is valid: known settings, a preset that resolves, LRCR settings that build."""
+    from lrcr_ros.model.lrcr import LRCRConfig
+    from lrcr_ros.train.lrcr_trainer import training_preset
+
+    cfg = load_train_config(path)
+    if cfg.stage != "cost_net":
+        preset = training_preset(cfg)
+        lrcr = LRCRConfig.from_dict({"num_disparities": preset.num_disparities, **preset.lrcr})
+        assert lrcr.steps == cfg.steps and (cfg.variant is None or lrcr.variant == cfg.variant)

@@ -39,6 +39,7 @@ class TrainConfig:
     init_from: str | None = None  # checkpoint to start from (stage 2 starts from stage 1)
     steps: int = 1  # recurrent steps while training (stage 1: 1, stage 2: 5)
     variant: str | None = None  # override the preset's LRCR variant (ablations)
+    lrcr: dict[str, Any] = field(default_factory=dict)  # LRCR settings over the preset's (e.g. accumulate: true)
     epochs: int = 10
     batch_size: int = 4
     optimizer: str = "adam"  # adam | sgd (the paper: SGD, lr 0.01, /10 every few epochs)

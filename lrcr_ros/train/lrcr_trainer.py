@@ -98,14 +98,14 @@ class StepDisparities(torch.nn.Module):
 
 
 def training_preset(cfg: TrainConfig) -> Preset:
-    """The preset being trained: the configured one with the run's name, variant and step count."""
+    """The preset being trained: the configured one with the run's name, LRCR overrides, variant and steps."""
     if isinstance(cfg.preset, dict):
         preset = Preset.from_dict({"name": cfg.name, **cfg.preset}, source="<train config>")
     else:
         preset = resolve_model(str(cfg.preset))
     if preset.method != "lrcr":
         raise InputError(f"preset {preset.name!r} has method {preset.method!r}; LRCR training needs method lrcr")
-    lrcr = dict(preset.lrcr)
+    lrcr = {**preset.lrcr, **cfg.lrcr}
     if cfg.variant:
         lrcr["variant"] = cfg.variant
     lrcr["steps"] = cfg.steps  # the checkpoint's default number of steps is the one it was trained with
