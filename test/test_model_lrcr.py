@@ -188,6 +188,13 @@ def test_read_out_is_soft_in_training_and_configurable_at_inference() -> None:
         assert torch.equal(out.disp_left[0], out.cost_left.argmin(1, keepdim=True).float())  # radius 0 = WTA
         trained = local.train()(vol_l, vol_r)
     assert not torch.equal(trained.disp_left[0], trained.disp_left[0].round())
+    # train_regression local: the inference window while training too (radius 0: the winner, differentiably)
+    same = _model(10, steps=1, regression="local", local_radius=0, train_regression="local").train()
+    with torch.no_grad():
+        out = same(vol_l, vol_r)
+    assert torch.equal(out.disp_left[0], out.cost_left.argmin(1, keepdim=True).float())
+    with pytest.raises(ValueError, match="train_regression"):
+        LRCRConfig(num_disparities=D, train_regression="hard")
 
 
 def test_bad_configuration_and_shapes_are_refused() -> None:

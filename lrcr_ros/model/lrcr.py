@@ -26,7 +26,8 @@ class LRCRConfig(Settings):
     paper's two parallel networks. ``accumulate`` (with ``residual``) adds each step after the first to the
     previous step's cost tensor instead of the input volume, so the steps are successive updates (as RAFT's)
     rather than independent corrections of the same input. ``regression`` chooses the inference read-out: ``soft`` (equation (2) over all
-    disparities) or ``local`` (soft-argmin within ``local_radius`` of the winner). Training always uses ``soft``.
+    disparities) or ``local`` (soft-argmin within ``local_radius`` of the winner); training uses
+    ``train_regression`` (``soft``, the paper's, or ``local``, the inference read-out's window).
     """
 
     SECTION: ClassVar[str] = "LRCR"
@@ -43,6 +44,7 @@ class LRCRConfig(Settings):
     comparative_channels: int = 16
     regression: str = "soft"
     local_radius: int = 2
+    train_regression: str = "soft"
     early_exit: float | None = None
     cost_scale_init: float = 10.0
     normalize_input: bool = False  # subtract each pixel's minimum cost, so the input is relative costs >= 0
@@ -53,8 +55,9 @@ class LRCRConfig(Settings):
             raise ValueError(f"num_disparities must be at least 2, got {d}")
         if self.variant not in VARIANTS:
             raise ValueError(f"unknown LRCR variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
-        if self.regression not in ("soft", "local"):
-            raise ValueError(f"regression must be 'soft' or 'local', got {self.regression!r}")
+        for key in ("regression", "train_regression"):
+            if getattr(self, key) not in ("soft", "local"):
+                raise ValueError(f"{key} must be 'soft' or 'local', got {getattr(self, key)!r}")
         if self.hidden is None:
             self.hidden = [d, 2 * d, 2 * d, d]
         if self.head_channels is None:
@@ -156,8 +159,8 @@ class LRCR(nn.Module):
         return self.comparative[0](d_l, i_l), self.comparative[1](d_r, i_r)
 
     def read_out(self, cost: Tensor) -> Tensor:
-        """Disparity from a cost tensor: soft-argmin while training, the configured read-out otherwise."""
-        if self.training or self.cfg.regression == "soft":
+        """Disparity from a cost tensor: the training read-out while training, the configured one otherwise."""
+        if (self.cfg.train_regression if self.training else self.cfg.regression) == "soft":
             return soft_argmin(cost)
         return local_soft_argmin(cost, self.cfg.local_radius)
 
