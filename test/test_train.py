@@ -57,6 +57,18 @@ def test_step_weights_are_the_paper_mean_or_favour_later_steps(tmp_path: Path):
         load_train_config(write_config(tmp_path / "a.yaml"), {"step_gamma": 0.0})
 
 
+def test_bad_lrcr_settings_in_a_training_config_are_one_clear_error(tmp_path: Path):
+    from lrcr_ros.errors import InputError
+
+    with pytest.raises(InputError, match="lrcr must be a mapping"):
+        load_train_config(write_config(tmp_path / "a.yaml", lrcr="fast"))
+    for bad, message in (({"colour": 1}, "unknown LRCR settings: colour"),
+                         ({"accumulate": True, "residual": False}, "accumulate needs residual")):
+        cfg = load_train_config(write_config(tmp_path / "b.yaml", lrcr=bad, output=str(tmp_path / "bad")))
+        with pytest.raises(InputError, match=message):
+            train_lrcr(cfg, progress=False)
+
+
 def test_two_stages_train_resume_and_load(tmp_path: Path):
     torch.set_num_threads(1)
     cfg1 = load_train_config(write_config(tmp_path / "s1.yaml"))

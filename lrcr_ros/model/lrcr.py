@@ -25,9 +25,9 @@ class LRCRConfig(Settings):
     on horizontally flipped volumes (a flipped right volume is a left volume of the mirrored pair); off gives the
     paper's two parallel networks. ``accumulate`` (with ``residual``) adds each step after the first to the
     previous step's cost tensor instead of the input volume, so the steps are successive updates (as RAFT's)
-    rather than independent corrections of the same input. ``regression`` chooses the inference read-out: ``soft`` (equation (2) over all
-    disparities) or ``local`` (soft-argmin within ``local_radius`` of the winner); training uses
-    ``train_regression`` (``soft``, the paper's, or ``local``, the inference read-out's window).
+    rather than independent corrections of the same input. ``regression`` chooses the inference read-out:
+    ``soft`` (equation (2) over all disparities) or ``local`` (soft-argmin within ``local_radius`` of the
+    winner); training uses ``train_regression`` (``soft``, the paper's, or ``local``, that window).
     """
 
     SECTION: ClassVar[str] = "LRCR"

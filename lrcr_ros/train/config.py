@@ -81,6 +81,8 @@ class TrainConfig:
             self.data = DataConfig(**self.data)
         if self.loss_pixels not in LOSS_PIXELS:
             raise InputError(f"loss_pixels must be one of {', '.join(LOSS_PIXELS)}, not {self.loss_pixels!r}")
+        if not isinstance(self.lrcr, dict):
+            raise InputError(f"lrcr must be a mapping of LRCR settings (e.g. {{accumulate: true}}), not {self.lrcr!r}")
         if not 0.0 < self.step_gamma <= 1.0:
             raise InputError(f"step_gamma must be in (0, 1], not {self.step_gamma!r}")
         if self.optimizer not in ("adam", "sgd"):
