@@ -1,19 +1,27 @@
-"""Building settings dataclasses from mappings (YAML, checkpoints) with one clear error for unknown keys."""
+"""Building settings dataclasses from mappings (YAML, checkpoints) with one clear error for a bad key or value."""
 from __future__ import annotations
 
 from dataclasses import asdict, fields
 from typing import Any, ClassVar, TypeVar
 
+from .errors import InputError
+
 T = TypeVar("T")
 
 
 def from_mapping(cls: type[T], data: dict[str, Any], what: str) -> T:
-    """``cls(**data)``, refusing keys ``cls`` does not have: ``unknown <what> settings: a, b``."""
+    """``cls(**data)``, refusing keys ``cls`` does not have (``unknown <what> settings: a, b``); a value its
+    checks refuse is the same :class:`InputError` (what a user wrote in a preset or config, not a bug)."""
     known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(data) - known)
     if unknown:
-        raise ValueError(f"unknown {what} settings: {', '.join(unknown)}")
-    return cls(**data)
+        raise InputError(f"unknown {what} settings: {', '.join(unknown)}")
+    try:
+        return cls(**data)
+    except InputError:
+        raise
+    except ValueError as exc:
+        raise InputError(f"{what} settings: {exc}") from None
 
 
 class Settings:

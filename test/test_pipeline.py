@@ -223,6 +223,22 @@ def test_bad_model_and_device_are_input_errors(tmp_path: Path) -> None:
         StereoPipeline.from_model(_write_preset(tmp_path, "tiny"), device="tpu")
 
 
+@pytest.mark.parametrize("section, settings, message", [
+    ("aggregation", {"enabled": True, "p9": 1.0}, "unknown aggregation settings: p9"),
+    ("cross_aggregation", {"enabled": True, "arms": 3}, "unknown cross aggregation settings: arms"),
+    ("postprocess", {"subpixel": True, "sharpen": True}, "unknown post-processing settings: sharpen"),
+    ("lrcr", {"variant": "bogus"}, "LRCR settings: unknown LRCR variant 'bogus'"),
+])
+def test_a_bad_key_or_value_in_any_preset_section_is_an_input_error(tmp_path: Path, section, settings,
+                                                                    message) -> None:
+    path = (_lrcr_preset(tmp_path) if section == "lrcr" else _write_preset(tmp_path, "bad"))
+    preset = yaml.safe_load(Path(path).read_text())
+    preset[section] = {**preset.get(section, {}), **settings}
+    Path(path).write_text(yaml.safe_dump(preset))
+    with pytest.raises(InputError, match=message):
+        StereoPipeline.from_model(path)
+
+
 def test_every_shipped_preset_parses() -> None:
     names = preset_names()
     assert "default" in names

@@ -225,11 +225,10 @@ def test_loss_pixels_noc_labels_only_pixels_visible_in_the_other_view(tmp_path: 
                          ids=lambda p: p.stem)
 def test_every_committed_training_config_loads(path: Path):
     """Each config/train/*.yaml is valid: known settings, a preset that resolves, LRCR settings that build."""
-    from lrcr_ros.model.lrcr import LRCRConfig
+    from lrcr_ros.model.stereo_model import lrcr_config
     from lrcr_ros.train.lrcr_trainer import training_preset
 
     cfg = load_train_config(path)
     if cfg.stage != "cost_net":
-        preset = training_preset(cfg)
-        lrcr = LRCRConfig.from_dict({"num_disparities": preset.num_disparities, **preset.lrcr})
+        lrcr = lrcr_config(training_preset(cfg))
         assert lrcr.steps == cfg.steps and (cfg.variant is None or lrcr.variant == cfg.variant)

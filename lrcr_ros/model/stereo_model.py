@@ -31,11 +31,7 @@ def build_cost_net(preset: Preset, load_pretrained: bool = True) -> MatchingCost
 
 
 def lrcr_config(preset: Preset) -> LRCRConfig:
-    """The preset's LRCR settings; one error naming the preset for an unknown or bad one."""
-    try:
-        return LRCRConfig.from_dict({**preset.lrcr, "num_disparities": preset.num_disparities})
-    except ValueError as exc:
-        raise InputError(f"preset {preset.name!r}: {exc}") from None
+    return LRCRConfig.from_dict({**preset.lrcr, "num_disparities": preset.num_disparities})
 
 
 class StereoModel(nn.Module):
