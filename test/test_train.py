@@ -46,6 +46,20 @@ def test_masked_l1_counts_only_labelled_pixels():
     assert masked_l1(pred, gt, valid).item() == pytest.approx(1.5)
 
 
+def test_capped_l1_truncates_each_error_and_drops_the_gradient_of_outliers(tmp_path: Path):
+    pred = torch.tensor([[[[1.0, 7.0, 0.5, 9.0]]]], requires_grad=True)
+    gt = torch.tensor([[[[0.0, 0.0, 0.0, 0.0]]]])
+    valid = torch.tensor([[[[True, True, True, False]]]])
+    loss = masked_l1(pred, gt, valid, cap=3.0)  # errors 1, 7 -> 3, 0.5 over three labelled pixels
+    assert loss.item() == pytest.approx(4.5 / 3)
+    loss.backward()
+    torch.testing.assert_close(pred.grad, torch.tensor([[[[1 / 3, 0.0, 1 / 3, 0.0]]]]))
+    from lrcr_ros.errors import InputError
+
+    with pytest.raises(InputError, match="l1_cap"):
+        load_train_config(write_config(tmp_path / "a.yaml"), {"l1_cap": -1.0})
+
+
 def test_step_weights_are_the_paper_mean_or_favour_later_steps(tmp_path: Path):
     torch.testing.assert_close(step_weights(4), torch.full((4,), 0.25))
     w = step_weights(3, 0.5)  # 0.25, 0.5, 1 normalised

@@ -49,6 +49,7 @@ class TrainConfig:
     weight_decay: float = 0.0
     grad_clip: float = 1.0
     peak_loss_weight: float = 0.0  # add this x the cross-entropy at the true disparity to the L1 (0: the paper)
+    l1_cap: float = 0.0  # truncate each pixel's L1 at this many px (0: plain L1, the paper)
     # which labelled pixels the LRCR's training loss counts: all (the paper) or noc, only those visible in the
     # other view (where the data says so; validation always counts all labelled pixels)
     loss_pixels: str = "all"
@@ -83,6 +84,8 @@ class TrainConfig:
             raise InputError(f"loss_pixels must be one of {', '.join(LOSS_PIXELS)}, not {self.loss_pixels!r}")
         if not isinstance(self.lrcr, dict):
             raise InputError(f"lrcr must be a mapping of LRCR settings (e.g. {{accumulate: true}}), not {self.lrcr!r}")
+        if self.l1_cap < 0:
+            raise InputError(f"l1_cap must be 0 (plain L1) or a positive number of pixels, not {self.l1_cap!r}")
         if not 0.0 < self.step_gamma <= 1.0:
             raise InputError(f"step_gamma must be in (0, 1], not {self.step_gamma!r}")
         if self.optimizer not in ("adam", "sgd"):

@@ -40,10 +40,17 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def masked_l1(pred: Tensor, gt: Tensor, valid: Tensor) -> Tensor:
-    """Mean |pred - gt| over labelled pixels (equation (3)); 0 if a batch has none."""
+def masked_l1(pred: Tensor, gt: Tensor, valid: Tensor, cap: float = 0.0) -> Tensor:
+    """Mean |pred - gt| over labelled pixels (equation (3)); 0 if a batch has none.
+
+    ``cap > 0`` truncates each pixel's error at ``cap`` px: pixels already off by more than that add a constant
+    and no gradient, so the loss spends itself on pixels near the bad-N thresholds instead of on outliers.
+    """
     n = valid.sum()
-    return (pred - gt).abs().mul(valid).sum() / n.clamp_min(1)
+    err = (pred - gt).abs()
+    if cap > 0:
+        err = err.clamp(max=cap)
+    return err.mul(valid).sum() / n.clamp_min(1)
 
 
 def peak_loss(cost: Tensor, gt: Tensor, valid: Tensor) -> Tensor:
@@ -61,12 +68,14 @@ def peak_loss(cost: Tensor, gt: Tensor, valid: Tensor) -> Tensor:
     return nll.mul(valid).sum() / valid.sum().clamp_min(1)
 
 
-def step_losses(out: "StepOutputs", batch: VolumeBatch, peak_weight: float = 0.0) -> list[Tensor]:
-    """Per recurrent step: the mean over both views of L1 (+ ``peak_weight`` x :func:`peak_loss`)."""
+def step_losses(out: "StepOutputs", batch: VolumeBatch, peak_weight: float = 0.0,
+                l1_cap: float = 0.0) -> list[Tensor]:
+    """Per recurrent step: the mean over both views of L1 (truncated at ``l1_cap`` px if positive, see
+    :func:`masked_l1`) + ``peak_weight`` x :func:`peak_loss`."""
     losses = []
     for k in range(len(out[0])):
-        loss = 0.5 * (masked_l1(out[0][k], batch.gt_l, batch.valid_l) + masked_l1(out[1][k], batch.gt_r,
-                                                                                   batch.valid_r))
+        loss = 0.5 * (masked_l1(out[0][k], batch.gt_l, batch.valid_l, l1_cap)
+                      + masked_l1(out[1][k], batch.gt_r, batch.valid_r, l1_cap))
         if peak_weight:
             loss = loss + peak_weight * 0.5 * (peak_loss(out[2][k], batch.gt_l, batch.valid_l)
                                                + peak_loss(out[3][k], batch.gt_r, batch.valid_r))
@@ -265,7 +274,8 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
         for batch in bar:
             batch = batch.to(device)
             with torch.autocast(device_type="cuda", dtype=torch.bfloat16, enabled=use_amp):
-                losses = step_losses(lrcr(batch.vol_l, batch.vol_r, steps), batch, cfg.peak_loss_weight)
+                losses = step_losses(lrcr(batch.vol_l, batch.vol_r, steps), batch, cfg.peak_loss_weight,
+                                     cfg.l1_cap)
                 loss = (torch.stack(losses) * step_weights(len(losses), cfg.step_gamma).to(device)).sum()
             opt.zero_grad(set_to_none=True)
             loss.backward()
