@@ -60,6 +60,28 @@ def test_capped_l1_truncates_each_error_and_drops_the_gradient_of_outliers(tmp_p
         load_train_config(write_config(tmp_path / "a.yaml"), {"l1_cap": -1.0})
 
 
+def test_set_overrides_any_setting_with_yaml_values_and_dotted_keys(tmp_path: Path):
+    from lrcr_ros.errors import InputError
+    from lrcr_ros.train.config import apply_settings
+
+    base = {"lr": 0.1, "data": {"seed": 5, "height": 48}}
+    out = apply_settings(base, ["l1_cap=3", "data.refresh_every=1", "lrcr.accumulate=true", "name=probe"])
+    assert out == {"lr": 0.1, "l1_cap": 3, "name": "probe", "lrcr": {"accumulate": True},
+                   "data": {"seed": 5, "height": 48, "refresh_every": 1}}
+    assert base == {"lr": 0.1, "data": {"seed": 5, "height": 48}}  # not modified in place
+    for bad, match in (("l1_cap", "KEY=VALUE"), ("=3", "KEY=VALUE"), ("lr.x=1", "lr is 0.1, not a mapping"),
+                       ("lr=[1", "not valid YAML")):
+        with pytest.raises(InputError, match=match):
+            apply_settings(base, [bad])
+    cfg = load_train_config(write_config(tmp_path / "a.yaml"), {"epochs": 3},
+                            ["l1_cap=2.5", "data.refresh_every=2", "epochs=4"])
+    assert (cfg.l1_cap, cfg.data.refresh_every, cfg.data.seed, cfg.epochs) == (2.5, 2, 5, 4)
+    with pytest.raises(InputError, match="unknown training settings l1cap"):
+        load_train_config(write_config(tmp_path / "b.yaml"), None, ["l1cap=2"])
+    with pytest.raises(InputError, match="unknown data settings: refresh"):
+        load_train_config(write_config(tmp_path / "c.yaml"), None, ["data.refresh=2"])
+
+
 def test_step_weights_are_the_paper_mean_or_favour_later_steps(tmp_path: Path):
     torch.testing.assert_close(step_weights(4), torch.full((4,), 0.25))
     w = step_weights(3, 0.5)  # 0.25, 0.5, 1 normalised

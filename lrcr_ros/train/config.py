@@ -95,8 +95,36 @@ class TrainConfig:
         return asdict(self)
 
 
-def load_train_config(path: str | Path, overrides: dict[str, Any] | None = None) -> TrainConfig:
-    """Read a YAML training config; ``overrides`` (e.g. from the command line) replace top-level keys."""
+def apply_settings(data: dict[str, Any], settings: list[str]) -> dict[str, Any]:
+    """``data`` with each ``KEY=VALUE`` of ``settings`` set (VALUE read as YAML; a dotted KEY such as
+    ``data.refresh_every`` or ``lrcr.accumulate`` sets a key inside a mapping, creating it if absent)."""
+    data = dict(data)
+    for text in settings:
+        key, sep, raw = text.partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"--set needs KEY=VALUE (e.g. l1_cap=3 or data.refresh_every=1), not {text!r}")
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError as exc:
+            raise InputError(f"--set {text}: the value is not valid YAML: {exc}") from None
+        *parents, leaf = key.strip().split(".")
+        node = data
+        for i, name in enumerate(parents):
+            child = node.get(name)
+            if child is None:
+                child = {}
+            elif not isinstance(child, dict):
+                raise InputError(f"--set {text}: {'.'.join(parents[:i + 1])} is {child!r}, not a mapping")
+            node[name] = child = dict(child)
+            node = child
+        node[leaf] = value
+    return data
+
+
+def load_train_config(path: str | Path, overrides: dict[str, Any] | None = None,
+                      settings: list[str] | None = None) -> TrainConfig:
+    """Read a YAML training config; ``overrides`` (e.g. from the command line) replace top-level keys, then
+    ``settings`` (``KEY=VALUE``, see :func:`apply_settings`) set any key."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"no such training config: {path}")
@@ -104,7 +132,10 @@ def load_train_config(path: str | Path, overrides: dict[str, Any] | None = None)
         data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as exc:
         raise InputError(f"training config {path} is not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise InputError(f"training config {path} must be a mapping of settings, not {type(data).__name__}")
     data.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    data = apply_settings(data, settings or [])
     unknown = sorted(set(data) - set(TrainConfig.__dataclass_fields__))
     if unknown:
         raise InputError(f"{path}: unknown training settings {', '.join(unknown)}")

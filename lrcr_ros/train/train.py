@@ -14,13 +14,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", help="cpu or cuda (bf16 autocast on CUDA with amp: true)")
     p.add_argument("--threads", type=int, help="torch CPU threads")
     p.add_argument("--seed", type=int, help="override the seed")
+    p.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
+                   help="set any training setting (YAML value; dotted keys reach into mappings), e.g. "
+                        "--set l1_cap=3 --set data.refresh_every=1 --set lrcr.accumulate=true; repeatable")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (logs only)")
 
 
 def run(args: argparse.Namespace) -> int:
     overrides = {"output": args.output, "epochs": args.epochs, "init_from": args.init_from,
                  "device": args.device, "threads": args.threads, "seed": args.seed}
-    cfg = load_train_config(args.config, overrides)
+    cfg = load_train_config(args.config, overrides, args.settings)
     if cfg.stage == "cost_net":
         from .cost_trainer import train_cost_net
 
