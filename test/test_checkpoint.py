@@ -84,3 +84,22 @@ def test_mismatched_weights_are_refused(tmp_path):
     torch.save(ck, path)
     with pytest.raises(InputError, match="does not fit preset .*Missing key"):
         StereoPipeline.from_model(str(path))
+
+
+def test_a_preset_that_runs_weights_with_other_trained_settings_is_refused(tmp_path):
+    """accumulate (or variant, normalize_input, ...) changes what the weights compute but not their shapes: a
+    preset file pointing at a checkpoint must agree on them, while the steps and read-out may differ."""
+    import yaml
+
+    acc = {**PRESET, "lrcr": {**PRESET["lrcr"], "accumulate": True}}
+    model = StereoModel(Preset.from_dict(acc))
+    path = tmp_path / "acc.pt"
+    write_checkpoint(path, acc, model.cost_net.state_dict(), model.lrcr.state_dict(), {})
+    preset_file = tmp_path / "p.yaml"
+    preset_file.write_text(yaml.safe_dump({**PRESET, "name": "p", "weights": str(path)}))
+    with pytest.raises(InputError, match=r"trained with other LRCR settings .*accumulate: True \(the preset: False\)"):
+        StereoPipeline.from_model(str(preset_file))
+    preset_file.write_text(yaml.safe_dump({**acc, "name": "p", "weights": str(path),
+                                           "lrcr": {**acc["lrcr"], "steps": 4, "regression": "local"}}))
+    assert StereoPipeline.from_model(str(preset_file)).steps == 4
+    assert StereoPipeline.from_model(str(path)).model.lrcr.cfg.accumulate

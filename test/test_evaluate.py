@@ -46,6 +46,31 @@ def test_evaluate_synthetic_table_steps_and_summary(tmp_path: Path):
     assert SYNTHETIC_TEST_SEED >= 10**9  # far from every training seed
 
 
+def test_evaluate_any_checkpoint_as_its_own_row(tmp_path: Path):
+    """--model adds rows for any preset or checkpoint (per step when it has steps); --rows alone drops the
+    paper's rows; a wrong row or model name is one clear error before any work."""
+    import lrcr_ros
+
+    ckpt = Path(lrcr_ros.__file__).parent / "weights" / "default.pt"
+    out = tmp_path / "ev"
+    base = [sys.executable, "-m", "lrcr_ros", "evaluate", "--dataset", "synthetic", "--frames", "1",
+            "--synthetic-size", "64x128", "--steps", "2", "--threads", "1", "--output", str(out)]
+    proc = subprocess.run(base + ["--rows", "--model", str(ckpt), "--model", "mccnn_wta"], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = json.loads((out / "table1.json").read_text())["rows"]
+    assert [(r["model"], r["step"]) for r in rows] == [(str(ckpt), 1), (str(ckpt), 2), ("mccnn_wta", None),
+                                                       ("sgbm", None)]
+    # the checkpoint's row at its last step is the pipeline on that checkpoint
+    f = load_frames("synthetic", None, 1, "64x128")[0]
+    direct = pooled_metrics([(StereoPipeline.from_model(str(ckpt), steps=2)(f.left, f.right).disparity,
+                              f.disparity, f.valid)])
+    assert np.isclose(rows[1]["bad2"], direct["bad2"]) and np.isclose(rows[1]["epe"], direct["epe"])
+    for extra, word in ((["--rows", "defualt"], "defualt"), (["--model", str(tmp_path / "none.pt")], "none.pt")):
+        proc = subprocess.run(base + extra, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and word in proc.stderr, proc.stderr
+
+
 def test_unknown_dataset_root_is_one_clear_error(tmp_path: Path):
     cmd = [sys.executable, "-m", "lrcr_ros", "evaluate", "--dataset", "kitti2015", "--root",
            str(tmp_path / "nowhere"), "--output", str(tmp_path / "o")]

@@ -27,7 +27,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--root", help="dataset folder (kitti2015, middlebury2014, sceneflow)")
     p.add_argument("--frames", type=int, help="evaluate the first N frames only")
     p.add_argument("--synthetic-size", default="240x320", help="HxW of synthetic test pairs")
-    p.add_argument("--rows", nargs="*", help="subset of rows by model name (default: the paper's rows)")
+    p.add_argument("--rows", nargs="*", help="subset of the paper's rows by model name (default: all of them; "
+                                             "--rows with no names: none, e.g. to evaluate only --model rows)")
+    p.add_argument("--model", dest="models", action="append", default=[], metavar="MODEL",
+                   help="also evaluate this preset or checkpoint (a preset name, preset YAML or .pt, e.g. a "
+                        "training run's last.pt) as a row of its own, at every step if it has steps; repeatable")
     p.add_argument("--steps", type=int, default=5, help="recurrent steps for the recurrent rows")
     p.add_argument("--mask", choices=("all", "noc"), default="all",
                    help="all: every pixel with ground truth; noc: non-occluded ones (where the set has them)")
@@ -66,6 +70,15 @@ def _mask(sample, which: str) -> np.ndarray:
     if sample.valid is None:
         raise InputError(f"frame {sample.name!r} has no ground truth to evaluate against")
     return sample.valid
+
+
+def model_row(name_or_path: str) -> TableRow:
+    """A table row for any preset or checkpoint, labelled as given; recurrent when it is an LRCR with steps."""
+    from ..presets import resolve_model
+
+    preset = resolve_model(name_or_path)
+    recurrent = preset.method == "lrcr" and preset.lrcr.get("variant", "full") != "nonrecurrent"
+    return TableRow(name_or_path, name_or_path, recurrent=recurrent)
 
 
 def evaluate_row(row: TableRow, frames: list, steps: int, mask: str, d1: bool, postprocess: str = "preset"
@@ -152,11 +165,16 @@ def run(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     out_dir = Path(args.output)
     out_dir.mkdir(parents=True, exist_ok=True)
+    unknown = sorted(set(args.rows or ()) - {r.model for r in PAPER_ROWS})
+    if unknown:
+        raise InputError(f"--rows: no paper row {', '.join(unknown)}; they are "
+                         f"{', '.join(r.model for r in PAPER_ROWS)} (other models: --model)")
+    rows = [r for r in PAPER_ROWS if args.rows is None or r.model in args.rows]
+    rows += [model_row(m) for m in args.models]
     frames = load_frames(args.dataset, args.root, args.frames, args.synthetic_size)
     if not frames:
         raise InputError(f"dataset {args.dataset} has no frames")
     d1 = args.dataset == "kitti2015"
-    rows = [r for r in PAPER_ROWS if not args.rows or r.model in args.rows]
     results: list[ResultRow] = []
     skipped: list[str] = []
     first_frame: dict[str, dict] = {}

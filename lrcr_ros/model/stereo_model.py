@@ -34,6 +34,29 @@ def lrcr_config(preset: Preset) -> LRCRConfig:
     return LRCRConfig.from_dict({**preset.lrcr, "num_disparities": preset.num_disparities})
 
 
+# LRCR settings that change what trained weights compute without changing their shapes (the loader's strict
+# state-dict check cannot see them); the read-out, the number of steps and early exit stay free at inference.
+TRAINED_LRCR_SETTINGS = ("variant", "residual", "accumulate", "share_views", "normalize_input")
+
+
+def check_trained_lrcr_settings(preset: Preset, ckpt: dict, path: Path) -> None:
+    """InputError when ``preset`` runs the checkpoint's LRCR weights with other :data:`TRAINED_LRCR_SETTINGS`
+    than they were trained with (e.g. a preset file pointing at a run trained with ``accumulate: true``)."""
+    saved = (ckpt.get("preset") or {}).get("lrcr")
+    if preset.method != "lrcr" or not isinstance(saved, dict):
+        return
+    try:
+        trained = LRCRConfig.from_dict({**saved, "num_disparities": preset.num_disparities})
+    except InputError:
+        return  # settings of another version of the package: the strict state-dict check speaks for them
+    ours = lrcr_config(preset)
+    diff = [f"{k}: {getattr(trained, k)!r} (the preset: {getattr(ours, k)!r})"
+            for k in TRAINED_LRCR_SETTINGS if getattr(trained, k) != getattr(ours, k)]
+    if diff:
+        raise InputError(f"checkpoint {path} was trained with other LRCR settings than preset {preset.name!r} "
+                         f"gives it: {'; '.join(diff)}; set them in the preset's lrcr: as the checkpoint has")
+
+
 class StereoModel(nn.Module):
     """Standardised gray images at working resolution -> cost volumes -> (SGM) -> LRCR (or none, for WTA)."""
 
@@ -116,6 +139,7 @@ def load_stereo_model(preset: Preset) -> StereoModel:
         model = StereoModel(preset, load_pretrained=ckpt.get("cost_net") is None)
         if model.lrcr is not None and ckpt.get("lrcr") is None:
             raise InputError(f"checkpoint {path} has no LRCR weights but preset {preset.name!r} needs them")
+        check_trained_lrcr_settings(preset, ckpt, path)
         try:
             if ckpt.get("cost_net") is not None:
                 model.cost_net.load_state_dict(ckpt["cost_net"], strict=True)
