@@ -244,3 +244,31 @@ def test_accumulate_adds_each_step_to_the_previous_one(share_views: bool) -> Non
                 torch.testing.assert_close(cost, scale * vol + n * c.view(1, D, 1, 1), atol=1e-5, rtol=1e-5)
     with pytest.raises(ValueError, match="accumulate needs residual"):
         LRCRConfig(num_disparities=D, accumulate=True, residual=False)
+
+
+@pytest.mark.parametrize("share_views", [False, True])
+def test_attention_gate_weights_each_later_update_by_the_error_map(share_views: bool) -> None:
+    """Head output c, error maps a_t: step 1 is scale x input + c, step t + 1 adds a_t x c pixel by pixel (a_t of
+    that view, from step t); w/o comp has no map and stays ungated."""
+    vol_l, vol_r = _volumes(12)
+    c = torch.linspace(-1.0, 1.0, D).view(1, D, 1, 1)
+    for variant in ("wo_atten", "wo_comp"):
+        model = _model(12, steps=3, residual=True, accumulate=True, attention_gate=True, variant=variant,
+                       share_views=share_views).eval()
+        with torch.no_grad():
+            for view in model.views:
+                view.head[-1].bias.copy_(c.flatten())
+            out = model(vol_l, vol_r)
+        scale = float(model.views[0].cost_scale.detach())
+        for costs, atts, vol in ((out.costs_left, out.attention_left, vol_l),
+                                 (out.costs_right, out.attention_right, vol_r)):
+            expected = scale * vol + c
+            torch.testing.assert_close(costs[0], expected, atol=1e-5, rtol=1e-5)
+            for t in (1, 2):
+                gate = atts[t - 1] if variant == "wo_atten" else torch.ones_like(atts[t - 1])
+                expected = expected + gate * c
+                torch.testing.assert_close(costs[t], expected, atol=1e-5, rtol=1e-5)
+        if variant == "wo_atten":
+            assert float(out.attention_left[0].std()) > 0  # a real map, so the gate is not a constant
+    with pytest.raises(ValueError, match="attention_gate needs accumulate"):
+        LRCRConfig(num_disparities=D, residual=True, attention_gate=True)

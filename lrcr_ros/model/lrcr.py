@@ -25,7 +25,10 @@ class LRCRConfig(Settings):
     on horizontally flipped volumes (a flipped right volume is a left volume of the mirrored pair); off gives the
     paper's two parallel networks. ``accumulate`` (with ``residual``) adds each step after the first to the
     previous step's cost tensor instead of the input volume, so the steps are successive updates (as RAFT's)
-    rather than independent corrections of the same input. ``regression`` chooses the inference read-out:
+    rather than independent corrections of the same input. ``attention_gate`` (with ``accumulate``) multiplies
+    each later step's update by the last step's error map, pixel by pixel, so the map decides where the model
+    refines (the w/o comp and non-recurrent variants, which have no map, stay ungated).
+    ``regression`` chooses the inference read-out:
     ``soft`` (equation (2) over all disparities) or ``local`` (soft-argmin within ``local_radius`` of the
     winner); training uses ``train_regression`` (``soft``, the paper's, or ``local``, that window).
     """
@@ -40,6 +43,7 @@ class LRCRConfig(Settings):
     variant: str = "full"
     residual: bool = False
     accumulate: bool = False
+    attention_gate: bool = False
     share_views: bool = False
     comparative_channels: int = 16
     regression: str = "soft"
@@ -64,6 +68,8 @@ class LRCRConfig(Settings):
             self.head_channels = d
         if self.accumulate and not self.residual:
             raise ValueError("accumulate needs residual: true (it adds each step's output to the previous one)")
+        if self.attention_gate and not self.accumulate:
+            raise ValueError("attention_gate needs accumulate: true (it gates each step's update)")
         if self.steps < 1:
             raise ValueError(f"steps must be at least 1, got {self.steps}")
 
@@ -108,6 +114,7 @@ class ViewNetwork(nn.Module):
             nn.Conv2d(hc, d, 1),
         )
         self.residual = cfg.residual
+        self.attention_gate = cfg.attention_gate and cfg.variant in ("full", "wo_atten")
         if cfg.residual:
             self.cost_scale = nn.Parameter(torch.tensor(float(cfg.cost_scale_init)))
             nn.init.zeros_(self.head[-1].weight)
@@ -115,9 +122,12 @@ class ViewNetwork(nn.Module):
 
     def forward(self, cost: Tensor, error: Tensor, state: list[State] | None,
                 previous: Tensor | None = None) -> tuple[Tensor, list[State]]:
-        """The refined cost tensor; a residual head adds ``previous`` (the last step's) or the scaled input."""
+        """The refined cost tensor; a residual head adds ``previous`` (the last step's) or the scaled input;
+        with ``attention_gate`` the update to ``previous`` is weighted by ``error`` per pixel."""
         h, state = self.lstm(torch.cat([cost, error], dim=1), state)
         out = self.head(h)
+        if self.attention_gate and previous is not None:
+            out = out * error
         if self.residual:
             out = out + (self.cost_scale * cost if previous is None else previous)
         return out, state

@@ -36,7 +36,7 @@ def lrcr_config(preset: Preset) -> LRCRConfig:
 
 # LRCR settings that change what trained weights compute without changing their shapes (the loader's strict
 # state-dict check cannot see them); the read-out, the number of steps and early exit stay free at inference.
-TRAINED_LRCR_SETTINGS = ("variant", "residual", "accumulate", "share_views", "normalize_input")
+TRAINED_LRCR_SETTINGS = ("variant", "residual", "accumulate", "attention_gate", "share_views", "normalize_input")
 
 
 def check_trained_lrcr_settings(preset: Preset, ckpt: dict, path: Path) -> None:
