@@ -272,3 +272,21 @@ def test_attention_gate_weights_each_later_update_by_the_error_map(share_views: 
             assert float(out.attention_left[0].std()) > 0  # a real map, so the gate is not a constant
     with pytest.raises(ValueError, match="attention_gate needs accumulate"):
         LRCRConfig(num_disparities=D, residual=True, attention_gate=True)
+
+
+def test_comparative_branch_can_start_as_a_left_right_check() -> None:
+    """comparative_init consistency: sigmoid(4.5 |D - D'| - 4) per pixel, whatever the disparity range."""
+    from lrcr_ros.model.comparative import ComparativeBranch
+
+    for dnum in (16, 64):
+        branch = ComparativeBranch(dnum, channels=4, init="consistency")
+        disp = torch.full((1, 1, 5, 7), 10.0)
+        induced = disp.clone()
+        induced[0, 0, :, 1], induced[0, 0, :, 3], induced[0, 0, :, 5] = 11.0, 8.0, 10.5
+        with torch.no_grad():
+            err = branch(disp, induced)[0, 0]
+        delta = (disp - induced).abs()[0, 0]
+        torch.testing.assert_close(err, torch.sigmoid(4.5 * delta - 4.0))
+        assert float(err[2, 0]) < 0.02 and 0.6 < float(err[2, 1]) < 0.65 and float(err[2, 3]) > 0.99
+    with pytest.raises(ValueError, match="comparative_init"):
+        ComparativeBranch(16, init="zeros")

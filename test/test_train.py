@@ -117,10 +117,14 @@ def test_two_stages_train_resume_and_load(tmp_path: Path):
 
     cfg2 = load_train_config(write_config(tmp_path / "s2.yaml", stage="lrcr_stage2", name="t2", steps=2,
                                           output=str(tmp_path / "run2"), init_from=str(last1),
-                                          lrcr={"accumulate": True}, step_gamma=0.8))
+                                          lrcr={"accumulate": True, "attention_gate": True,
+                                                "comparative_init": "consistency"}, step_gamma=0.8))
     last2 = train_lrcr(cfg2, progress=False)
     ck2 = read_checkpoint(last2)
     assert ck2["preset"]["lrcr"]["accumulate"] is True  # the config's LRCR settings over the preset's
+    # a comparative branch set up as a left-right check starts as one, not from stage 1's untrained branch
+    bias1, bias2 = ck1["lrcr"]["comparative.0.conv2.bias"], ck2["lrcr"]["comparative.0.conv2.bias"]
+    assert abs(float(bias2) + 4.0) < 0.5 and not torch.allclose(bias1, bias2)
     # stage 2 starts from stage 1: the input weights moved, but started from stage 1's values
     w1 = ck1["lrcr"]["views.0.lstm.layers.0.conv_x.weight"]
     w2 = ck2["lrcr"]["views.0.lstm.layers.0.conv_x.weight"]

@@ -46,6 +46,7 @@ class LRCRConfig(Settings):
     attention_gate: bool = False
     share_views: bool = False
     comparative_channels: int = 16
+    comparative_init: str = "random"  # or "consistency": the branch starts as a left-right check (then learns)
     regression: str = "soft"
     local_radius: int = 2
     train_regression: str = "soft"
@@ -142,7 +143,8 @@ class LRCR(nn.Module):
         n_views = 1 if cfg.share_views else 2
         self.views = nn.ModuleList([ViewNetwork(cfg) for _ in range(n_views)])
         self.comparative = nn.ModuleList(
-            [ComparativeBranch(cfg.num_disparities, cfg.comparative_channels) for _ in range(n_views)]
+            [ComparativeBranch(cfg.num_disparities, cfg.comparative_channels, cfg.comparative_init)
+             for _ in range(n_views)]
             if cfg.variant == "full" else [])
 
     # -- helpers for the two layouts (shared weights on flipped right views, or two networks) -----------------

@@ -212,8 +212,13 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
     assert model.lrcr is not None
     if cfg.init_from:
         ckpt = read_checkpoint(cfg.init_from)
-        # the comparative branch may be absent on either side (stage 1 never uses it; ablations have none)
-        missing, unexpected = model.lrcr.load_state_dict(ckpt["lrcr"], strict=False)
+        # the comparative branch may be absent on either side (stage 1 never uses it; ablations have none);
+        # a branch set up another way (comparative_init) starts as configured, not from the checkpoint's
+        state = ckpt["lrcr"]
+        trained_init = ((ckpt.get("preset") or {}).get("lrcr") or {}).get("comparative_init", "random")
+        if trained_init != model.lrcr.cfg.comparative_init:
+            state = {k: v for k, v in state.items() if not k.startswith("comparative")}
+        missing, unexpected = model.lrcr.load_state_dict(state, strict=False)
         if any(not k.startswith("comparative") for k in [*missing, *unexpected]):
             raise InputError(f"{cfg.init_from} does not match this LRCR (missing {missing}, unexpected {unexpected})")
     lrcr: torch.nn.Module = StepDisparities(model.lrcr)
