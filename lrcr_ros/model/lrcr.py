@@ -74,6 +74,12 @@ class LRCRConfig(Settings):
         if self.steps < 1:
             raise ValueError(f"steps must be at least 1, got {self.steps}")
 
+    @property
+    def has_error_maps(self) -> bool:
+        """Whether the steps feed error maps forward (full: learned; w/o atten: |D - D'|-based); w/o comp and
+        non-recurrent feed none."""
+        return self.variant in ("full", "wo_atten")
+
 
 @dataclass
 class LRCROutput:
@@ -115,7 +121,7 @@ class ViewNetwork(nn.Module):
             nn.Conv2d(hc, d, 1),
         )
         self.residual = cfg.residual
-        self.attention_gate = cfg.attention_gate and cfg.variant in ("full", "wo_atten")
+        self.attention_gate = cfg.attention_gate and cfg.has_error_maps
         if cfg.residual:
             self.cost_scale = nn.Parameter(torch.tensor(float(cfg.cost_scale_init)))
             nn.init.zeros_(self.head[-1].weight)
@@ -178,7 +184,7 @@ class LRCR(nn.Module):
 
     def error_maps(self, d_l: Tensor, d_r: Tensor) -> tuple[Tensor, Tensor]:
         """Error maps of a step for the configured variant (learned, |D - D'|-based, or none)."""
-        if self.cfg.variant in ("wo_comp", "nonrecurrent"):
+        if not self.cfg.has_error_maps:
             return torch.zeros_like(d_l), torch.zeros_like(d_r)
         i_l, i_r = induced_disparities(d_l, d_r)
         if self.cfg.variant == "wo_atten":
@@ -226,7 +232,7 @@ class LRCR(nn.Module):
             if early_exit is not None and early_exit > 0 and cfg.variant != "wo_comp" and (
                     float(err_l.detach().mean()) < early_exit and float(err_r.detach().mean()) < early_exit):
                 break
-        if cfg.variant in ("wo_comp", "nonrecurrent"):
+        if not cfg.has_error_maps:
             # nothing is fed back, but the published attention still says where the views disagree
             i_l, i_r = induced_disparities(out.disp_left[-1], out.disp_right[-1])
             out.attention_left[-1] = consistency_error(out.disp_left[-1], i_l)
