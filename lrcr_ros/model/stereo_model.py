@@ -39,11 +39,17 @@ def lrcr_config(preset: Preset) -> LRCRConfig:
 TRAINED_LRCR_SETTINGS = ("variant", "residual", "accumulate", "attention_gate", "share_views", "normalize_input")
 
 
+def saved_lrcr_settings(ckpt: dict) -> dict | None:
+    """The LRCR settings a checkpoint was trained with, as stored in its preset (None if it has none)."""
+    saved = (ckpt.get("preset") or {}).get("lrcr")
+    return saved if isinstance(saved, dict) else None
+
+
 def check_trained_lrcr_settings(preset: Preset, ckpt: dict, path: Path) -> None:
     """InputError when ``preset`` runs the checkpoint's LRCR weights with other :data:`TRAINED_LRCR_SETTINGS`
     than they were trained with (e.g. a preset file pointing at a run trained with ``accumulate: true``)."""
-    saved = (ckpt.get("preset") or {}).get("lrcr")
-    if preset.method != "lrcr" or not isinstance(saved, dict):
+    saved = saved_lrcr_settings(ckpt)
+    if preset.method != "lrcr" or saved is None:
         return
     try:
         trained = LRCRConfig.from_dict({**saved, "num_disparities": preset.num_disparities})

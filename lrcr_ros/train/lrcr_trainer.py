@@ -23,7 +23,7 @@ from ..checkpoint import read_checkpoint, write_checkpoint
 from ..data.sample import StereoSample
 from ..errors import InputError
 from ..model.lrcr import LRCR, LRCROutput
-from ..model.stereo_model import StereoModel
+from ..model.stereo_model import StereoModel, saved_lrcr_settings
 from ..presets import Preset, resolve_model
 from .config import TrainConfig, synthetic_config
 from .distributed import DistInfo, init_distributed, mean_across_ranks, shutdown_distributed
@@ -215,7 +215,7 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
         # the comparative branch may be absent on either side (stage 1 never uses it; ablations have none);
         # a branch set up another way (comparative_init) starts as configured, not from the checkpoint's
         state = ckpt["lrcr"]
-        trained_init = ((ckpt.get("preset") or {}).get("lrcr") or {}).get("comparative_init", "random")
+        trained_init = (saved_lrcr_settings(ckpt) or {}).get("comparative_init", "random")
         if trained_init != model.lrcr.cfg.comparative_init:
             state = {k: v for k, v in state.items() if not k.startswith("comparative")}
         missing, unexpected = model.lrcr.load_state_dict(state, strict=False)
