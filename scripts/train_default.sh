@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Reproduce the shipped weights (lrcr_ros/weights/): stage 1 once, then stage 2 of the default (full LRCR) and
 # of each ablation with the same budget. Each run's checkpoint, config, log and curves are copied beside the
-# weights. Runs resume from runs/default/*/resume.pt if interrupted.
+# weights. Runs resume from runs/default/*/resume.pt if interrupted. STAGE2_ONLY=1 keeps stage 1 as shipped
+# (copied from lrcr_ros/weights/stage1.pt) and retrains the four stage-2 runs from it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -12,8 +13,13 @@ ship() {  # ship RUN_DIR NAME
   mkdir -p "$W/logs/$2"
   cp "$1/log.csv" "$1/config.json" "$1/curves.png" "$W/logs/$2/"
 }
-$PY -m lrcr_ros train --config config/train/default_stage1.yaml --no-progress
-ship runs/default/stage1 stage1
+if [[ "${STAGE2_ONLY:-0}" == 1 ]]; then
+  mkdir -p runs/default/stage1
+  cp "$W/stage1.pt" runs/default/stage1/last.pt
+else
+  $PY -m lrcr_ros train --config config/train/default_stage1.yaml --no-progress
+  ship runs/default/stage1 stage1
+fi
 for cfg in default_stage2 wo_comp_stage2 wo_atten_stage2 nonrecurrent_stage2; do
   $PY -m lrcr_ros train --config config/train/$cfg.yaml --no-progress
 done

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import MISSING
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,8 @@ from lrcr_ros.data.synthetic import SyntheticConfig, generate_pair
 from lrcr_ros.eval.evaluate import SYNTHETIC_TEST_SEED
 from lrcr_ros.eval.metrics import disparity_metrics
 from lrcr_ros.pipeline import StereoPipeline
-from lrcr_ros.presets import WEIGHTS_DIR, preset_names, resolve_model
+from lrcr_ros.presets import WEIGHTS_DIR, config_dir, preset_names, resolve_model
+from lrcr_ros.train.config import TrainConfig, load_train_config
 
 SHIPPED = sorted(WEIGHTS_DIR.glob("*.pt"))
 
@@ -57,3 +59,20 @@ def test_default_is_at_least_as_good_as_its_input_on_held_out_synthetic_pairs():
         preds = [pipe(f.left, f.right).disparity for f in frames]
         scores[name] = np.mean([disparity_metrics(p, f.disparity, f.valid)["bad2"] for p, f in zip(preds, frames)])
     assert scores["default"] <= scores["mccnn_sgm"] + 1.0, scores
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_each_checkpoint_was_trained_by_a_committed_training_config(path: Path):
+    """The config stored beside the weights is what a committed config/train/*.yaml gives today (with its
+    output folder in runs/default), so scripts/train_default.sh reproduces what ships. A setting added to
+    TrainConfig after the weights were trained must be at its default (the old computation)."""
+    shipped = json.loads((WEIGHTS_DIR / "logs" / path.stem / "config.json").read_text())
+    matches = [c for c in sorted((config_dir() / "train").glob("*.yaml"))
+               if load_train_config(c).output == shipped["output"]]
+    assert len(matches) == 1, f"{path.name}: no single committed config writes to {shipped['output']}"
+    committed = json.loads(json.dumps(load_train_config(matches[0]).to_dict(), default=str))
+    fields = TrainConfig.__dataclass_fields__
+    for key in set(committed) - set(shipped):
+        default = fields[key].default_factory() if fields[key].default is MISSING else fields[key].default
+        shipped[key] = json.loads(json.dumps(default, default=str))
+    assert committed == shipped, matches[0].name

@@ -9,7 +9,8 @@ method: lrcr
 cross_aggregation: {enabled: true, intensity: 0.2, distance: 9, iterations: 2}
 aggregation: {enabled: true, p1: 0.2, p2: 1.0, gradient_scale: 0.5}
 lrcr: {hidden: [16, 16, 16, 16], head_channels: 64, steps: 5, variant: wo_comp, residual: true, share_views: true,
-       regression: local, local_radius: 2, normalize_input: true, comparative_channels: 16}
+       regression: local, local_radius: 2, normalize_input: true, comparative_channels: 16,
+       accumulate: true}
 weights: lrcr_wo_comp.pt
 pad_borders: true
 postprocess: {subpixel: true, lr_check: true, lr_threshold: 0.5, lr_fill: weighted_median,

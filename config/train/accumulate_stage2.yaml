@@ -1,6 +1,7 @@
-# A probe, not shipped (README, "What the numbers say"): stage 2 of the default with successive updates
-# (accumulate: each step adds to the previous step's cost tensor), later steps weighted more (step_gamma 0.8,
-# as RAFT's) and the loss on pixels visible in the other view only; everything else as default_stage2.yaml.
+# A probe, not shipped (README, "Stage-2 probes"): config/train/default_stage2.yaml without the attention gate
+# and with the comparative branch initialised at random: successive updates (accumulate: each step adds to the
+# previous step's cost tensor), later steps weighted more (step_gamma 0.8, as RAFT's), the loss on pixels visible
+# in the other view only (noc).
 #   python -m lrcr_ros train --config config/train/accumulate_stage2.yaml
 stage: lrcr_stage2
 preset: lrcr_cpu

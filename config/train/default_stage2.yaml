@@ -1,7 +1,11 @@
-# Stage 2 of the shipped default: from stage 1's weights, T = 5, all ConvLSTM weights and the comparative
-# branch trained; L1 at every step, both views.
+# Stage 2 of the shipped default: from stage 1's weights, T = 5, L1 at every step for both views, later steps
+# weighted more (step_gamma 0.8) and the loss on pixels visible in the other view (noc). Successive updates
+# (accumulate: each step adds to the previous step's cost tensor), each later update gated per pixel by the last
+# step's learned error map (attention_gate), and the comparative branch starting as a left-right check
+# (comparative_init: consistency) that training then changes. README, "Training".
 stage: lrcr_stage2
 preset: lrcr_cpu
+lrcr: {accumulate: true, attention_gate: true, comparative_init: consistency}
 name: default
 output: runs/default/stage2_full
 init_from: runs/default/stage1/last.pt
@@ -13,6 +17,8 @@ optimizer: adam
 peak_loss_weight: 1.0
 grad_clip: 5.0
 lr: 0.0005
+step_gamma: 0.8
+loss_pixels: noc
 seed: 0
 threads: 2
 real_validation: true

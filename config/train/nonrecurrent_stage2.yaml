@@ -1,7 +1,8 @@
 # The "non-recurrent" ablation with the same budget as the others: stage 1's model trained on for the same
-# number of stage-2 epochs and pairs, still with T = 1.
+# number of stage-2 epochs and pairs with default_stage2.yaml's loss, still with T = 1.
 stage: lrcr_stage2
 preset: lrcr_cpu
+lrcr: {accumulate: true}
 name: lrcr_nonrecurrent
 output: runs/default/stage2_nonrecurrent
 init_from: runs/default/stage1/last.pt
@@ -13,6 +14,8 @@ optimizer: adam
 peak_loss_weight: 1.0
 grad_clip: 5.0
 lr: 0.0005
+step_gamma: 0.8
+loss_pixels: noc
 seed: 0
 threads: 2
 real_validation: true

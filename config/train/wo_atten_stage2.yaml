@@ -1,6 +1,8 @@
-# Stage 2 of the "w/o atten" ablation: as default_stage2.yaml with the error map replaced by 1 - exp(-|D - D'|).
+# Stage 2 of the "w/o atten" ablation: as default_stage2.yaml with the learned error map replaced by the
+# hand-made 1 - exp(-|D - D'|) map (which then gates the updates; no comparative branch to initialise).
 stage: lrcr_stage2
 preset: lrcr_cpu
+lrcr: {accumulate: true, attention_gate: true}
 name: lrcr_wo_atten
 output: runs/default/stage2_wo_atten
 init_from: runs/default/stage1/last.pt
@@ -12,6 +14,8 @@ optimizer: adam
 peak_loss_weight: 1.0
 grad_clip: 5.0
 lr: 0.0005
+step_gamma: 0.8
+loss_pixels: noc
 seed: 0
 threads: 2
 real_validation: true

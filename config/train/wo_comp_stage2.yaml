@@ -1,6 +1,8 @@
-# Stage 2 of the "w/o comp" ablation: as default_stage2.yaml, each view alone (no error map fed back).
+# Stage 2 of the "w/o comp" ablation: as default_stage2.yaml, each view alone: no error map fed back, so
+# nothing to gate the updates with.
 stage: lrcr_stage2
 preset: lrcr_cpu
+lrcr: {accumulate: true}
 name: lrcr_wo_comp
 output: runs/default/stage2_wo_comp
 init_from: runs/default/stage1/last.pt
@@ -12,6 +14,8 @@ optimizer: adam
 peak_loss_weight: 1.0
 grad_clip: 5.0
 lr: 0.0005
+step_gamma: 0.8
+loss_pixels: noc
 seed: 0
 threads: 2
 real_validation: true
