@@ -229,7 +229,7 @@ class LRCR(nn.Module):
                 out.costs_right.clear()
             out.costs_left.append(c_l)
             out.costs_right.append(c_r)
-            if early_exit is not None and early_exit > 0 and cfg.variant != "wo_comp" and (
+            if early_exit is not None and early_exit > 0 and cfg.has_error_maps and (
                     float(err_l.detach().mean()) < early_exit and float(err_r.detach().mean()) < early_exit):
                 break
         if not cfg.has_error_maps:
