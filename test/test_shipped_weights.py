@@ -15,6 +15,7 @@ from lrcr_ros.eval.metrics import disparity_metrics
 from lrcr_ros.pipeline import StereoPipeline
 from lrcr_ros.presets import WEIGHTS_DIR, config_dir, preset_names, resolve_model
 from lrcr_ros.train.config import TrainConfig, load_train_config
+from lrcr_ros.train.lrcr_trainer import training_preset
 
 SHIPPED = sorted(WEIGHTS_DIR.glob("*.pt"))
 
@@ -76,3 +77,32 @@ def test_each_checkpoint_was_trained_by_a_committed_training_config(path: Path):
         default = fields[key].default_factory() if fields[key].default is MISSING else fields[key].default
         shipped[key] = json.loads(json.dumps(default, default=str))
     assert committed == shipped, matches[0].name
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_each_checkpoint_embeds_the_preset_its_committed_config_trains(path: Path):
+    """What a bare ``--model lrcr_ros/weights/X.pt`` runs is what training from the committed config writes today
+    (the base preset's pipeline with the run's LRCR settings), so a change to the base preset shows up here."""
+    shipped = json.loads((WEIGHTS_DIR / "logs" / path.stem / "config.json").read_text())
+    config = next(c for c in sorted((config_dir() / "train").glob("*.yaml"))
+                  if load_train_config(c).output == shipped["output"])
+    expected = training_preset(load_train_config(config)).to_dict()
+    assert read_checkpoint(path)["preset"] == expected, config.name
+
+
+PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method", "postprocess", "aggregation",
+                 "cross_aggregation", "pad_borders")
+
+
+def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
+    """``--model lrcr_ros/weights/default.pt`` and ``--model default`` give the same disparity."""
+    checked = 0
+    for name in preset_names():
+        preset = resolve_model(name)
+        if not preset.weights or not (WEIGHTS_DIR / preset.weights).is_file():
+            continue
+        bare = resolve_model(str(WEIGHTS_DIR / preset.weights))
+        assert {k: getattr(bare, k) for k in PIPELINE_KEYS} == {k: getattr(preset, k) for k in PIPELINE_KEYS}, name
+        assert all(bare.lrcr.get(k) == v for k, v in preset.lrcr.items()), name
+        checked += 1
+    assert checked >= 4

@@ -111,6 +111,7 @@ def test_two_stages_train_resume_and_load(tmp_path: Path):
     last1 = train_lrcr(cfg1, progress=False)
     ck1 = read_checkpoint(last1)
     assert ck1["meta"]["stage"] == "lrcr_stage1" and ck1["preset"]["lrcr"]["steps"] == 1
+    assert ck1["preset"]["description"].endswith("trained by lrcr_ros train (lrcr_stage1, variant full)")
     rows = list(csv.DictReader((tmp_path / "run1" / "log.csv").open()))
     assert any(r["loss"] for r in rows) and any(r["val_epe"] for r in rows)
     assert (tmp_path / "run1" / "curves.png").stat().st_size > 0
