@@ -118,7 +118,8 @@ def training_preset(cfg: TrainConfig) -> Preset:
     if cfg.variant:
         lrcr["variant"] = cfg.variant
     lrcr["steps"] = cfg.steps  # the checkpoint's default number of steps is the one it was trained with
-    description = f"{preset.description}; trained by lrcr_ros train ({cfg.stage}, variant {lrcr.get('variant', 'full')})"
+    variant = lrcr.get("variant", "full")
+    description = f"{preset.description}; trained by lrcr_ros train ({cfg.stage}, variant {variant})"
     return replace(preset, name=cfg.name, description=description, lrcr=lrcr, weights=None)
 
 
