@@ -95,7 +95,8 @@ PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method"
 
 
 def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
-    """``--model lrcr_ros/weights/default.pt`` and ``--model default`` give the same disparity."""
+    """``--model lrcr_ros/weights/default.pt`` and ``--model default`` run the same pipeline settings and LRCR
+    settings, so they give the same disparity."""
     checked = 0
     for name in preset_names():
         preset = resolve_model(name)
