@@ -62,30 +62,35 @@ def test_default_is_at_least_as_good_as_its_input_on_held_out_synthetic_pairs():
     assert scores["default"] <= scores["mccnn_sgm"] + 1.0, scores
 
 
+def shipped_and_committed_config(path: Path) -> tuple[dict, Path]:
+    """The training config stored beside a shipped checkpoint, and the one committed config/train/*.yaml that
+    writes to the same output folder."""
+    shipped = json.loads((WEIGHTS_DIR / "logs" / path.stem / "config.json").read_text())
+    matches = [c for c in sorted((config_dir() / "train").glob("*.yaml"))
+               if load_train_config(c).output == shipped["output"]]
+    assert len(matches) == 1, f"{path.name}: no single committed config writes to {shipped['output']}"
+    return shipped, matches[0]
+
+
 @pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
 def test_each_checkpoint_was_trained_by_a_committed_training_config(path: Path):
     """The config stored beside the weights is what a committed config/train/*.yaml gives today (with its
     output folder in runs/default), so scripts/train_default.sh reproduces what ships. A setting added to
     TrainConfig after the weights were trained must be at its default (the old computation)."""
-    shipped = json.loads((WEIGHTS_DIR / "logs" / path.stem / "config.json").read_text())
-    matches = [c for c in sorted((config_dir() / "train").glob("*.yaml"))
-               if load_train_config(c).output == shipped["output"]]
-    assert len(matches) == 1, f"{path.name}: no single committed config writes to {shipped['output']}"
-    committed = json.loads(json.dumps(load_train_config(matches[0]).to_dict(), default=str))
+    shipped, config = shipped_and_committed_config(path)
+    committed = json.loads(json.dumps(load_train_config(config).to_dict(), default=str))
     fields = TrainConfig.__dataclass_fields__
     for key in set(committed) - set(shipped):
         default = fields[key].default_factory() if fields[key].default is MISSING else fields[key].default
         shipped[key] = json.loads(json.dumps(default, default=str))
-    assert committed == shipped, matches[0].name
+    assert committed == shipped, config.name
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
 def test_each_checkpoint_embeds_the_preset_its_committed_config_trains(path: Path):
     """What a bare ``--model lrcr_ros/weights/X.pt`` runs is what training from the committed config writes today
     (the base preset's pipeline with the run's LRCR settings), so a change to the base preset shows up here."""
-    shipped = json.loads((WEIGHTS_DIR / "logs" / path.stem / "config.json").read_text())
-    config = next(c for c in sorted((config_dir() / "train").glob("*.yaml"))
-                  if load_train_config(c).output == shipped["output"])
+    _, config = shipped_and_committed_config(path)
     expected = training_preset(load_train_config(config)).to_dict()
     assert read_checkpoint(path)["preset"] == expected, config.name
 
