@@ -7,7 +7,7 @@ import pytest
 
 from lrcr_ros.checkpoint import read_checkpoint, write_checkpoint
 from lrcr_ros.errors import InputError
-from lrcr_ros.eval.seeds import RunInfo, group_by_seed, main, ordering_summary, run_info, seed_table
+from lrcr_ros.eval.seeds import RunInfo, group_by_seed, main, ordering_summary, report, run_info, seed_table
 from lrcr_ros.presets import WEIGHTS_DIR
 
 INFOS = {"a0": RunInfo("full", 0), "a1": RunInfo("full", 1), "c0": RunInfo("wo_comp", 0),
@@ -78,3 +78,16 @@ def test_main_writes_a_section_per_table_and_names_a_missing_one(tmp_path, capsy
     assert "- LRCR t=2 below w/o comp t=2: 1 of 1 seeds (mean difference -0.200)" in out
     assert main([str(tmp_path / "missing.json")]) == 2
     assert "no such table" in capsys.readouterr().err
+
+
+def test_report_merges_tables_of_one_dataset_and_keeps_others_apart(tmp_path):
+    def table(name, dataset, rows):
+        path = tmp_path / f"{name}.json"
+        path.write_text(json.dumps({"dataset": dataset, "frames": 1, "postprocess": "preset", "rows": rows}))
+        return path
+
+    shipped = table("shipped", "motorcycle", [_row("default", 1, 5.5)])
+    other = table("other", "synthetic", [_row("default", 1, 27.5)])
+    assert report([shipped, other]).count("| LRCR | t=1 |") == 2
+    with pytest.raises(InputError, match="two rows"):  # the same run in two merged tables
+        report([shipped, table("again", "motorcycle", [_row("default", 1, 5.5)])])

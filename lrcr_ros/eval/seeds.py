@@ -103,10 +103,11 @@ def ordering_summary(groups: dict[tuple[str, int], dict[int, float]]) -> list[st
 
 
 def report(tables: list[Path], metric: str = "bad2") -> str:
-    """The seed study's Markdown for several ``table1.json`` files (one section each)."""
+    """The seed study's Markdown for ``table1.json`` files: one section per dataset, frame count and
+    post-processing, the rows of every table of that kind merged (e.g. seeds evaluated in separate runs)."""
     names = {"bad2": ">2 px %", "epe": "EPE px"}
     infos: dict[str, RunInfo | None] = {}
-    sections = []
+    merged: dict[str, list[dict]] = {}
     for path in tables:
         if not path.is_file():
             raise InputError(f"no such table: {path} (written by python -m lrcr_ros evaluate --output)")
@@ -114,8 +115,11 @@ def report(tables: list[Path], metric: str = "bad2") -> str:
         for row in data["rows"]:
             if row["model"] not in infos and row["model"] != "sgbm":
                 infos[row["model"]] = run_info(row["model"])
-        groups = group_by_seed(data["rows"], infos, metric)
         title = f"{data['dataset']} ({data['frames']} frame(s)), post-processing: {data['postprocess']}"
+        merged.setdefault(title, []).extend(data["rows"])
+    sections = []
+    for title, rows in merged.items():
+        groups = group_by_seed(rows, infos, metric)
         sections.append("\n".join([f"#### {title}", "", seed_table(groups, names.get(metric, metric)), "",
                                    *[f"- {line}" for line in ordering_summary(groups)]]))
     return "\n\n".join(sections) + "\n"
