@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # How firm is the Table 1 ordering? Retrain the four stage-2 runs from the shipped stage 1 with other seeds
 # (initial weights of the new layers, vertical jitter, batch order; the training pairs stay those of
-# data.seed), then evaluate every run and tabulate mean and range per variant and step beside the shipped
-# (seed 0) weights.
+# data.seed), evaluate every run as scripts/evaluate_all.sh evaluates the shipped weights, and tabulate mean and
+# range per variant and step, the shipped weights (seed 0) included: their rows come from evaluate_all's tables
+# (SHIPPED, default out/evaluate), which this script writes first where they are missing.
 #   bash scripts/seed_study.sh [OUT]    (default OUT=out/seeds; SEEDS="1 2" by default; runs in runs/seeds/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,12 +23,17 @@ for s in $SEEDS; do
     models+=(--model "$run/last.pt")
   done
 done
-shipped=(--model default --model lrcr_wo_comp --model lrcr_wo_atten --model lrcr_nonrecurrent)
-$PY -m lrcr_ros evaluate --dataset motorcycle --rows "${shipped[@]}" "${models[@]}" --output "$OUT/motorcycle"
-$PY -m lrcr_ros evaluate --dataset motorcycle --postprocess none --rows "${shipped[@]}" "${models[@]}" \
-    --output "$OUT/motorcycle_raw"
-$PY -m lrcr_ros evaluate --dataset synthetic --frames 10 --synthetic-size 240x320 --rows "${shipped[@]}" \
-    "${models[@]}" --output "$OUT/synthetic"
-$PY -m lrcr_ros.eval.seeds "$OUT"/motorcycle/table1.json "$OUT"/motorcycle_raw/table1.json \
-    "$OUT"/synthetic/table1.json > "$OUT/seeds.md"
+SHIPPED=${SHIPPED:-out/evaluate}
+sets=(motorcycle motorcycle_raw synthetic)
+declare -A args=([motorcycle]="--dataset motorcycle" [motorcycle_raw]="--dataset motorcycle --postprocess none"
+                 [synthetic]="--dataset synthetic --frames 10 --synthetic-size 240x320")
+tables=()
+for set in "${sets[@]}"; do
+  if [[ ! -f "$SHIPPED/$set/table1.json" ]]; then  # the shipped weights' rows, as evaluate_all.sh writes them
+    $PY -m lrcr_ros evaluate ${args[$set]} --output "$SHIPPED/$set"
+  fi
+  $PY -m lrcr_ros evaluate ${args[$set]} --rows "${models[@]}" --output "$OUT/$set"
+  tables+=("$SHIPPED/$set/table1.json" "$OUT/$set/table1.json")
+done
+$PY -m lrcr_ros.eval.seeds "${tables[@]}" > "$OUT/seeds.md"
 cat "$OUT/seeds.md"
