@@ -28,12 +28,13 @@ sets=(motorcycle motorcycle_raw synthetic)
 declare -A args=([motorcycle]="--dataset motorcycle" [motorcycle_raw]="--dataset motorcycle --postprocess none"
                  [synthetic]="--dataset synthetic --frames 10 --synthetic-size 240x320")
 tables=()
-for set in "${sets[@]}"; do
-  if [[ ! -f "$SHIPPED/$set/table1.json" ]]; then  # the shipped weights' rows, as evaluate_all.sh writes them
-    $PY -m lrcr_ros evaluate ${args[$set]} --output "$SHIPPED/$set"
+for name in "${sets[@]}"; do
+  if [[ ! -f "$SHIPPED/$name/table1.json" ]]; then  # the shipped weights' rows, as evaluate_all.sh writes them
+    $PY -m lrcr_ros evaluate ${args[$name]} --output "$SHIPPED/$name"
   fi
-  $PY -m lrcr_ros evaluate ${args[$set]} --rows "${models[@]}" --output "$OUT/$set"
-  tables+=("$SHIPPED/$set/table1.json" "$OUT/$set/table1.json")
+  $PY -m lrcr_ros evaluate ${args[$name]} --rows "${models[@]}" --output "$OUT/$name"
+  tables+=("$SHIPPED/$name/table1.json" "$OUT/$name/table1.json")
 done
 $PY -m lrcr_ros.eval.seeds "${tables[@]}" > "$OUT/seeds.md"
+$PY -m lrcr_ros.eval.seeds --metric epe "${tables[@]}" > "$OUT/seeds_epe.md"
 cat "$OUT/seeds.md"
