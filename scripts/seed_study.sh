@@ -3,7 +3,8 @@
 # (initial weights of the new layers, vertical jitter, batch order; the training pairs stay those of
 # data.seed), evaluate every run as scripts/evaluate_all.sh evaluates the shipped weights, and tabulate mean and
 # range per variant and step, the shipped weights (seed 0) included: their rows come from evaluate_all's tables
-# (SHIPPED, default out/evaluate), which this script writes first where they are missing.
+# (SHIPPED, default out/evaluate), which this script writes first where they are missing (after retraining the
+# shipped weights, rerun evaluate_all.sh or delete those tables first: else the seed-0 column shows the old ones).
 #   bash scripts/seed_study.sh [OUT]    (default OUT=out/seeds; SEEDS="1 2" by default; runs in runs/seeds/)
 set -euo pipefail
 cd "$(dirname "$0")/.."

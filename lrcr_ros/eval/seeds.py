@@ -66,7 +66,7 @@ def _variant_order(variant: str) -> int:
 def seed_table(groups: dict[tuple[str, int], dict[int, float]], metric_name: str) -> str:
     """Markdown: one line per variant and step, the value of each seed, their mean and range."""
     seeds = sorted({s for per_seed in groups.values() for s in per_seed})
-    lines = [f"| method | step | " + " | ".join(f"seed {s}" for s in seeds) + f" | mean {metric_name} | range |",
+    lines = ["| method | step | " + " | ".join(f"seed {s}" for s in seeds) + f" | mean {metric_name} | range |",
              "|---|---|" + "---|" * len(seeds) + "---|---|"]
     for (variant, step) in sorted(groups, key=lambda k: (_variant_order(k[0]), k[1])):
         per_seed = groups[(variant, step)]
@@ -80,7 +80,7 @@ def seed_table(groups: dict[tuple[str, int], dict[int, float]], metric_name: str
 def ordering_summary(groups: dict[tuple[str, int], dict[int, float]]) -> list[str]:
     """The paper's claims, seed by seed (lower is better): the full LRCR's last step against its first, and
     against each ablation's last step trained with the same seed."""
-    last = {v: max(s for (vv, s) in groups if vv == v) for v, _ in groups}
+    last = {v: max(step for (other, step) in groups if other == v) for v, _ in groups}  # last step per variant
     if "full" not in last:
         return []
     full_last, full_first = groups[("full", last["full"])], groups.get(("full", 1), {})
