@@ -78,6 +78,12 @@ class Preset:
         """Disparity levels at the working resolution: ``ceil(max_disparity * scale)``."""
         return max(2, math.ceil(int(self.max_disparity) * float(self.scale)))
 
+    def weights_path(self) -> Path:
+        """The checkpoint file ``weights`` names: absolute, in the package, or relative to the preset file."""
+        if not self.weights:
+            raise InputError(f"preset {self.name!r} has no weights file")
+        return resolve_weights_path(self.weights, Path(self.source).parent if self.source else None)
+
     def to_dict(self) -> dict[str, Any]:
         return {k: copy.deepcopy(getattr(self, k)) for k in (
             "name", "description", "cost_network", "cost_head", "max_disparity", "scale", "method", "lrcr",

@@ -17,6 +17,7 @@ from .table import PAPER_ROWS, ResultRow, TableRow, markdown_table
 SYNTHETIC_TEST_SEED = 1_000_000_000  # the synthetic test split: never among the training seeds
 DATASETS = ("motorcycle", "synthetic", "kitti2015", "middlebury2014", "sceneflow")
 POSTPROCESS_MODES = ("preset", "none")
+SGBM_MODEL = "sgbm"  # the model name of the StereoSGBM reference row in table1.json
 # switched off by --postprocess none (the parabola sub-pixel read-out stays: it is part of the read-out)
 POSTPROCESS_OFF = {"lr_check": False, "median": False, "bilateral": False, "weighted_median": False}
 
@@ -196,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
         sgbm_preds.append((sgbm_disparity(s.left, s.right, s.max_disparity or max_disp), s.disparity,
                            _mask(s, args.mask)))
         sgbm_ms.append((time.perf_counter() - t0) * 1000.0)
-    results.append(ResultRow("OpenCV StereoSGBM (3-way, block 5, holes filled from the left)", "sgbm", None,
+    results.append(ResultRow("OpenCV StereoSGBM (3-way, block 5, holes filled from the left)", SGBM_MODEL, None,
                              pooled_metrics(sgbm_preds, d1), float(np.mean(sgbm_ms))))
     mask_text = ("all pixels with finite ground truth" if args.mask == "all" else "non-occluded pixels") + \
         f", {args.dataset} ({len(frames)} frame{'s' if len(frames) != 1 else ''}), at the input resolution; " \

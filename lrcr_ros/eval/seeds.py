@@ -14,7 +14,8 @@ from pathlib import Path
 
 from ..checkpoint import read_checkpoint
 from ..errors import InputError
-from ..presets import resolve_model, resolve_weights_path
+from .evaluate import SGBM_MODEL
+from ..presets import resolve_model
 
 # the paper's order, with its names for the variants
 VARIANT_LABELS = {"nonrecurrent": "non-recurrent", "wo_comp": "w/o comp", "wo_atten": "w/o atten", "full": "LRCR"}
@@ -33,8 +34,7 @@ def run_info(model: str) -> RunInfo | None:
     preset = resolve_model(model)
     if preset.method != "lrcr" or not preset.weights:
         return None
-    relative_to = Path(preset.source).parent if preset.source else None
-    meta = read_checkpoint(resolve_weights_path(preset.weights, relative_to)).get("meta", {})
+    meta = read_checkpoint(preset.weights_path()).get("meta", {})
     if "seed" not in meta:
         return None
     return RunInfo(str(preset.lrcr.get("variant", "full")), int(meta["seed"]))
@@ -113,7 +113,7 @@ def report(tables: list[Path], metric: str = "bad2") -> str:
             raise InputError(f"no such table: {path} (written by python -m lrcr_ros evaluate --output)")
         data = json.loads(path.read_text())
         for row in data["rows"]:
-            if row["model"] not in infos and row["model"] != "sgbm":
+            if row["model"] not in infos and row["model"] != SGBM_MODEL:
                 infos[row["model"]] = run_info(row["model"])
         title = f"{data['dataset']} ({data['frames']} frame(s)), post-processing: {data['postprocess']}"
         merged.setdefault(title, []).extend(data["rows"])

@@ -9,7 +9,7 @@ from torch import Tensor, nn
 
 from ..checkpoint import read_checkpoint
 from ..errors import InputError
-from ..presets import Preset, resolve_weights_path
+from ..presets import Preset
 from .cost_net import MCCNN_CHANNELS, CostNetSpec, MatchingCostNet, load_pretrained_mccnn
 from .cbca import CBCAConfig, cross_aggregate_pair
 from .cost_volume import cost_volumes
@@ -140,7 +140,7 @@ def load_stereo_model(preset: Preset) -> StereoModel:
     if not preset.weights:
         model = StereoModel(preset)
     else:
-        path = resolve_weights_path(preset.weights, _preset_dir(preset))
+        path = preset.weights_path()
         ckpt = read_checkpoint(path)
         model = StereoModel(preset, load_pretrained=ckpt.get("cost_net") is None)
         if model.lrcr is not None and ckpt.get("lrcr") is None:
@@ -156,8 +156,3 @@ def load_stereo_model(preset: Preset) -> StereoModel:
             raise InputError(f"checkpoint {path} does not fit preset {preset.name!r}: {detail}") from None
     model.eval()
     return model
-
-
-def _preset_dir(preset: Preset) -> Path | None:
-    return Path(preset.source).parent if preset.source else None
-
