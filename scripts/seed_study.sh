@@ -13,6 +13,13 @@ OUT=${1:-out/seeds}
 SEEDS=${SEEDS:-1 2}
 W=lrcr_ros/weights
 R=runs/seeds
+source scripts/eval_sets.sh
+# SETS: the evaluation sets to (re)evaluate, default all of eval_sets.sh; the tables then cover every set
+# evaluated so far (e.g. SETS=synthetic_raw adds one set to an earlier study without redoing the others)
+read -r -a sets <<< "${SETS:-${EVAL_SETS[*]}}"
+for name in "${sets[@]}"; do  # checked before hours of training
+  [[ -v "EVAL_ARGS[$name]" ]] || { echo "unknown evaluation set $name (scripts/eval_sets.sh has: ${EVAL_SETS[*]})" >&2; exit 2; }
+done
 mkdir -p "$R" "$OUT"
 models=()
 for s in $SEEDS; do
@@ -25,16 +32,15 @@ for s in $SEEDS; do
   done
 done
 SHIPPED=${SHIPPED:-out/evaluate}
-sets=(motorcycle motorcycle_raw synthetic)
-declare -A args=([motorcycle]="--dataset motorcycle" [motorcycle_raw]="--dataset motorcycle --postprocess none"
-                 [synthetic]="--dataset synthetic --frames 10 --synthetic-size 240x320")
-tables=()
 for name in "${sets[@]}"; do
   if [[ ! -f "$SHIPPED/$name/table1.json" ]]; then  # the shipped weights' rows, as evaluate_all.sh writes them
-    $PY -m lrcr_ros evaluate ${args[$name]} --output "$SHIPPED/$name"
+    $PY -m lrcr_ros evaluate ${EVAL_ARGS[$name]} --output "$SHIPPED/$name"
   fi
-  $PY -m lrcr_ros evaluate ${args[$name]} --rows "${models[@]}" --output "$OUT/$name"
-  tables+=("$SHIPPED/$name/table1.json" "$OUT/$name/table1.json")
+  $PY -m lrcr_ros evaluate ${EVAL_ARGS[$name]} --rows "${models[@]}" --output "$OUT/$name"
+done
+tables=()
+for name in "${EVAL_SETS[@]}"; do
+  [[ -f "$OUT/$name/table1.json" ]] && tables+=("$SHIPPED/$name/table1.json" "$OUT/$name/table1.json")
 done
 $PY -m lrcr_ros.eval.seeds "${tables[@]}" > "$OUT/seeds.md"
 $PY -m lrcr_ros.eval.seeds --metric epe "${tables[@]}" > "$OUT/seeds_epe.md"

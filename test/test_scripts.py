@@ -15,3 +15,41 @@ def test_synthetic_input_errors_reports_each_scene_kind():
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "48x96, 2 pairs, {'photo_texture_fraction': 1.0}:" in proc.stdout
     assert "without a match" in proc.stdout and ">2 px: visible" in proc.stdout
+
+
+def _eval_sets() -> dict[str, list[str]]:
+    """scripts/eval_sets.sh read by bash: set name -> its `evaluate` arguments, in the file's order."""
+    proc = subprocess.run(["bash", "-c", 'source scripts/eval_sets.sh; for n in "${EVAL_SETS[@]}"; do '
+                           'echo "$n ${EVAL_ARGS[$n]}"; done'], cwd=ROOT, capture_output=True, text=True, check=True)
+    return {line.split()[0]: line.split()[1:] for line in proc.stdout.splitlines()}
+
+
+def test_shell_scripts_parse():
+    for script in sorted((ROOT / "scripts").glob("*.sh")):
+        proc = subprocess.run(["bash", "-n", str(script)], capture_output=True, text=True)
+        assert proc.returncode == 0, f"{script.name}: {proc.stderr}"
+
+
+def test_every_evaluation_set_is_a_valid_evaluate_command():
+    import argparse
+
+    from lrcr_ros.eval import evaluate
+
+    sets = _eval_sets()
+    assert list(sets) == ["motorcycle", "motorcycle_raw", "synthetic", "synthetic_raw"]
+    for name, args in sets.items():
+        parser = argparse.ArgumentParser()
+        evaluate.add_arguments(parser)
+        parsed = parser.parse_args([*args, "--output", "x"])
+        assert parsed.dataset == name.split("_")[0]
+        assert (parsed.postprocess == "none") == name.endswith("_raw"), name
+
+
+def test_seed_study_refuses_an_unknown_set_before_training(tmp_path):
+    # PY=false: had it started training, it would fail with 1, not 2
+    proc = subprocess.run(["bash", str(ROOT / "scripts" / "seed_study.sh"), str(tmp_path / "out")],
+                          env={"PATH": "/usr/bin:/bin", "PY": "false", "SETS": "synthetic nonsense"},
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "unknown evaluation set nonsense" in proc.stderr and "synthetic_raw" in proc.stderr
+    assert not (tmp_path / "out").exists()

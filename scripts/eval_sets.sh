@@ -1,0 +1,9 @@
+# The evaluation sets behind the README's tables: name -> arguments of `python -m lrcr_ros evaluate`.
+# Sourced by evaluate_all.sh (the shipped weights) and seed_study.sh (the retrained runs), so both evaluate alike.
+EVAL_SETS=(motorcycle motorcycle_raw synthetic synthetic_raw)
+declare -A EVAL_ARGS=(
+  [motorcycle]="--dataset motorcycle"                                       # Table 1 on the real pair
+  [motorcycle_raw]="--dataset motorcycle --postprocess none"                # the paper's protocol, error split
+  [synthetic]="--dataset synthetic --frames 10 --synthetic-size 240x320"    # the held-out synthetic test split
+  [synthetic_raw]="--dataset synthetic --frames 10 --synthetic-size 240x320 --postprocess none"
+)
