@@ -4,6 +4,8 @@ from __future__ import annotations
 from dataclasses import asdict, fields
 from typing import Any, ClassVar, TypeVar
 
+import yaml
+
 from .errors import InputError
 
 T = TypeVar("T")
@@ -36,3 +38,29 @@ class Settings:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)  # type: ignore[call-overload]
+
+
+def apply_settings(data: dict[str, Any], settings: list[str], option: str = "--set") -> dict[str, Any]:
+    """``data`` with each ``KEY=VALUE`` of ``settings`` set (VALUE read as YAML; a dotted KEY such as
+    ``data.refresh_every`` or ``lrcr.accumulate`` sets a key inside a mapping, creating it if absent)."""
+    data = dict(data)
+    for text in settings:
+        key, sep, raw = text.partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"{option} needs KEY=VALUE (a dotted KEY reaches into a mapping), not {text!r}")
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError as exc:
+            raise InputError(f"{option} {text}: the value is not valid YAML: {exc}") from None
+        *parents, leaf = key.strip().split(".")
+        node = data
+        for i, name in enumerate(parents):
+            child = node.get(name)
+            if child is None:
+                child = {}
+            elif not isinstance(child, dict):
+                raise InputError(f"{option} {text}: {'.'.join(parents[:i + 1])} is {child!r}, not a mapping")
+            node[name] = child = dict(child)
+            node = child
+        node[leaf] = value
+    return data

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from lrcr_ros.eval.evaluate import SYNTHETIC_TEST_SEED, load_frames
 from lrcr_ros.eval.metrics import pooled_metrics
@@ -102,3 +103,35 @@ def test_evaluate_without_postprocessing_splits_errors_by_consistency():
     assert post[0].extra == {} and post[0].metrics["bad2"] != raw[0].metrics["bad2"]
     md = markdown_table(raw + post, False, "all")
     assert "L-R inconsistent px %" in md and md.count("\n| WTA + SGM |") == 2
+
+
+def test_synthetic_set_changes_the_generator_of_the_held_out_split(tmp_path: Path):
+    """--synthetic-set KEY=VALUE: another synthetic test split on the same held-out seeds, said in the table."""
+    from lrcr_ros.eval.evaluate import synthetic_test_settings
+    from lrcr_ros.errors import InputError
+
+    assert synthetic_test_settings("64x128") == {"height": 64, "width": 128, "max_disparity": 64}
+    assert synthetic_test_settings("64x128", ["photo_texture_fraction=1.0", "max_disparity=32"]) == {
+        "height": 64, "width": 128, "max_disparity": 32, "photo_texture_fraction": 1.0}
+    plain = load_frames("synthetic", None, 2, "64x128")
+    photo = load_frames("synthetic", None, 2, "64x128", ["photo_texture_fraction=1.0"])
+    assert [f.name for f in photo] == [f.name for f in plain]  # the same test seeds
+    assert any(not np.array_equal(a.left, b.left) for a, b in zip(plain, photo))  # other textures
+    with pytest.raises(InputError, match="unknown synthetic setting.*photo_textures"):
+        load_frames("synthetic", None, 1, "64x128", ["photo_textures=1"])
+    out = tmp_path / "ev"
+    base = [sys.executable, "-m", "lrcr_ros", "evaluate", "--frames", "1", "--synthetic-size", "64x128",
+            "--rows", "mccnn_wta", "--threads", "1", "--output", str(out)]
+    proc = subprocess.run(base + ["--dataset", "synthetic", "--synthetic-set", "photo_texture_fraction=1.0"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    table = json.loads((out / "table1.json").read_text())
+    assert table["synthetic"] == {"height": 64, "width": 128, "max_disparity": 64, "photo_texture_fraction": 1.0}
+    assert "photo_texture_fraction=1.0" in (out / "table1.md").read_text()
+    direct = pooled_metrics([(StereoPipeline.from_model("mccnn_wta")(f.left, f.right).disparity, f.disparity,
+                              f.valid) for f in photo[:1]])
+    assert np.isclose(table["rows"][0]["bad2"], direct["bad2"])
+    for extra, word in ((["--dataset", "synthetic", "--synthetic-set", "photo_textures=1"], "photo_textures"),
+                        (["--dataset", "motorcycle", "--synthetic-set", "mode=shapes"], "--synthetic-set")):
+        proc = subprocess.run(base + extra, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and word in proc.stderr, proc.stderr

@@ -5,11 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from ..settings import apply_settings
 from .metrics import consistency_split, pooled_metrics
 from .sgbm import sgbm_disparity
 from .table import PAPER_ROWS, ResultRow, TableRow, markdown_table
@@ -28,6 +30,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--root", help="dataset folder (kitti2015, middlebury2014, sceneflow)")
     p.add_argument("--frames", type=int, help="evaluate the first N frames only")
     p.add_argument("--synthetic-size", default="240x320", help="HxW of synthetic test pairs")
+    p.add_argument("--synthetic-set", dest="synthetic_settings", action="append", default=[], metavar="KEY=VALUE",
+                   help="a generator setting of the synthetic test pairs (lrcr_ros/data/synthetic.py, e.g. "
+                        "photo_texture_fraction=1.0: photographs as the only textures, as the shipped stage 2 "
+                        "trains on); repeatable; the seeds stay the held-out test seeds")
     p.add_argument("--rows", nargs="*", help="subset of the paper's rows by model name (default: all of them; "
                                              "--rows with no names: none, e.g. to evaluate only --model rows)")
     p.add_argument("--model", dest="models", action="append", default=[], metavar="MODEL",
@@ -46,17 +52,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, help="torch CPU threads")
 
 
-def load_frames(dataset: str, root: str | None, frames: int | None, synthetic_size: str) -> list:
+def synthetic_test_settings(synthetic_size: str, settings: Sequence[str] = ()) -> dict:
+    """The generator settings of the synthetic test split: ``HxW``, maximum disparity 64, then ``KEY=VALUE``s."""
+    try:
+        h, w = (int(v) for v in synthetic_size.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--synthetic-size must look like 240x320, not {synthetic_size!r}") from None
+    return apply_settings({"height": h, "width": w, "max_disparity": 64}, list(settings), "--synthetic-set")
+
+
+def load_frames(dataset: str, root: str | None, frames: int | None, synthetic_size: str,
+                synthetic_settings: Sequence[str] = ()) -> list:
     """The evaluation samples (StereoSample) of a set; synthetic uses the held-out test seeds."""
     n = frames
     if dataset == "synthetic":
         from ..data.synthetic import SyntheticConfig, generate_pair
 
-        try:
-            h, w = (int(v) for v in synthetic_size.lower().split("x"))
-        except ValueError:
-            raise InputError(f"--synthetic-size must look like 240x320, not {synthetic_size!r}") from None
-        cfg = SyntheticConfig(height=h, width=w, max_disparity=64)
+        cfg = SyntheticConfig.from_dict(synthetic_test_settings(synthetic_size, synthetic_settings))
         return [generate_pair(SYNTHETIC_TEST_SEED + i, cfg) for i in range(n or 20)]
     from ..data.datasets import open_dataset
 
@@ -172,7 +184,11 @@ def run(args: argparse.Namespace) -> int:
                          f"{', '.join(r.model for r in PAPER_ROWS)} (other models: --model)")
     rows = [r for r in PAPER_ROWS if args.rows is None or r.model in args.rows]
     rows += [model_row(m) for m in args.models]
-    frames = load_frames(args.dataset, args.root, args.frames, args.synthetic_size)
+    if args.synthetic_settings and args.dataset != "synthetic":
+        raise InputError(f"--synthetic-set applies to --dataset synthetic, not {args.dataset}")
+    frames = load_frames(args.dataset, args.root, args.frames, args.synthetic_size, args.synthetic_settings)
+    generator = (synthetic_test_settings(args.synthetic_size, args.synthetic_settings)
+                 if args.dataset == "synthetic" else None)
     if not frames:
         raise InputError(f"dataset {args.dataset} has no frames")
     d1 = args.dataset == "kitti2015"
@@ -200,7 +216,9 @@ def run(args: argparse.Namespace) -> int:
     results.append(ResultRow("OpenCV StereoSGBM (3-way, block 5, holes filled from the left)", SGBM_MODEL, None,
                              pooled_metrics(sgbm_preds, d1), float(np.mean(sgbm_ms))))
     mask_text = ("all pixels with finite ground truth" if args.mask == "all" else "non-occluded pixels") + \
-        f", {args.dataset} ({len(frames)} frame{'s' if len(frames) != 1 else ''}), at the input resolution; " \
+        f", {args.dataset} ({len(frames)} frame{'s' if len(frames) != 1 else ''}" + \
+        (f"; generator: {', '.join(f'{k}={v}' for k, v in generator.items())}" if generator else "") + \
+        "), at the input resolution; " \
         "predictions are dense (no holes)" + \
         ("; no post-processing (read-out with parabola sub-pixel only); L-R inconsistent: pixels with "
          "|D_L(x) - D_R(x - D_L(x))| > 1 px, the error columns in % of all evaluated pixels"
@@ -211,6 +229,7 @@ def run(args: argparse.Namespace) -> int:
     (out_dir / "table1.md").write_text(md)
     (out_dir / "table1.json").write_text(json.dumps({
         "dataset": args.dataset, "frames": len(frames), "mask": mask_text, "postprocess": args.postprocess,
+        **({"synthetic": generator} if generator else {}),
         "skipped": skipped,
         "rows": [{"label": r.label, "model": r.model, "step": r.step, "ms": r.ms, **r.metrics,
                   **({"errors_by_consistency": r.extra} if r.extra else {})} for r in results]},

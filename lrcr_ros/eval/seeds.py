@@ -18,6 +18,8 @@ from .evaluate import SGBM_MODEL
 from ..presets import resolve_model
 
 # the paper's order, with its names for the variants
+# generator settings every synthetic split states (evaluate --synthetic-size); others name a split of its own
+SPLIT_SIZE_KEYS = ("height", "width", "max_disparity")
 VARIANT_LABELS = {"nonrecurrent": "non-recurrent", "wo_comp": "w/o comp", "wo_atten": "w/o atten", "full": "LRCR"}
 
 
@@ -116,6 +118,9 @@ def report(tables: list[Path], metric: str = "bad2") -> str:
             if row["model"] not in infos and row["model"] != SGBM_MODEL:
                 infos[row["model"]] = run_info(row["model"])
         title = f"{data['dataset']} ({data['frames']} frame(s)), post-processing: {data['postprocess']}"
+        extra = {k: v for k, v in data.get("synthetic", {}).items() if k not in SPLIT_SIZE_KEYS}
+        if extra:  # another synthetic split (evaluate --synthetic-set): a section of its own
+            title += ", generator: " + ", ".join(f"{k}={v}" for k, v in extra.items())
         merged.setdefault(title, []).extend(data["rows"])
     sections = []
     for title, rows in merged.items():

@@ -8,6 +8,7 @@ from typing import Any
 import yaml
 
 from ..errors import InputError
+from ..settings import apply_settings
 
 STAGES = ("cost_net", "lrcr_stage1", "lrcr_stage2")
 LOSS_PIXELS = ("all", "noc")
@@ -93,32 +94,6 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
-
-
-def apply_settings(data: dict[str, Any], settings: list[str]) -> dict[str, Any]:
-    """``data`` with each ``KEY=VALUE`` of ``settings`` set (VALUE read as YAML; a dotted KEY such as
-    ``data.refresh_every`` or ``lrcr.accumulate`` sets a key inside a mapping, creating it if absent)."""
-    data = dict(data)
-    for text in settings:
-        key, sep, raw = text.partition("=")
-        if not sep or not key.strip():
-            raise InputError(f"--set needs KEY=VALUE (e.g. l1_cap=3 or data.refresh_every=1), not {text!r}")
-        try:
-            value = yaml.safe_load(raw)
-        except yaml.YAMLError as exc:
-            raise InputError(f"--set {text}: the value is not valid YAML: {exc}") from None
-        *parents, leaf = key.strip().split(".")
-        node = data
-        for i, name in enumerate(parents):
-            child = node.get(name)
-            if child is None:
-                child = {}
-            elif not isinstance(child, dict):
-                raise InputError(f"--set {text}: {'.'.join(parents[:i + 1])} is {child!r}, not a mapping")
-            node[name] = child = dict(child)
-            node = child
-        node[leaf] = value
-    return data
 
 
 def load_train_config(path: str | Path, overrides: dict[str, Any] | None = None,
