@@ -81,9 +81,10 @@ def test_main_writes_a_section_per_table_and_names_a_missing_one(tmp_path, capsy
 
 
 def test_report_merges_tables_of_one_dataset_and_keeps_others_apart(tmp_path):
-    def table(name, dataset, rows):
+    def table(name, dataset, rows, **extra):
         path = tmp_path / f"{name}.json"
-        path.write_text(json.dumps({"dataset": dataset, "frames": 1, "postprocess": "preset", "rows": rows}))
+        path.write_text(json.dumps({"dataset": dataset, "frames": 1, "postprocess": "preset", "rows": rows,
+                                    **extra}))
         return path
 
     shipped = table("shipped", "motorcycle", [_row("default", 1, 5.5)])
@@ -91,3 +92,10 @@ def test_report_merges_tables_of_one_dataset_and_keeps_others_apart(tmp_path):
     assert report([shipped, other]).count("| LRCR | t=1 |") == 2
     with pytest.raises(InputError, match="two rows"):  # the same run in two merged tables
         report([shipped, table("again", "motorcycle", [_row("default", 1, 5.5)])])
+    # another generator setting of the synthetic split is a section of its own; its size alone is not
+    size = {"height": 240, "width": 320, "max_disparity": 64}
+    photo = table("photo", "synthetic", [_row("default", 1, 20.0)], synthetic={**size, "photo_texture_fraction": 1.0})
+    plain = table("plain", "synthetic", [_row("lrcr_wo_comp", 1, 27.0)], synthetic=size)
+    md = report([other, plain, photo])
+    assert md.count("#### synthetic") == 2 and "generator: photo_texture_fraction=1.0" in md
+    assert "generator: height" not in md and md.count("| LRCR | t=1 |") == 2
