@@ -36,13 +36,15 @@ def test_every_evaluation_set_is_a_valid_evaluate_command():
     from lrcr_ros.eval import evaluate
 
     sets = _eval_sets()
-    assert list(sets) == ["motorcycle", "motorcycle_raw", "synthetic", "synthetic_raw"]
+    assert list(sets) == ["motorcycle", "motorcycle_raw", "synthetic", "synthetic_raw", "synthetic_photo",
+                          "synthetic_photo_raw"]
     for name, args in sets.items():
         parser = argparse.ArgumentParser()
         evaluate.add_arguments(parser)
         parsed = parser.parse_args([*args, "--output", "x"])
         assert parsed.dataset == name.split("_")[0]
         assert (parsed.postprocess == "none") == name.endswith("_raw"), name
+        assert parsed.synthetic_settings == (["photo_texture_fraction=1.0"] if "_photo" in name else []), name
 
 
 def test_seed_study_refuses_an_unknown_set_before_training(tmp_path):

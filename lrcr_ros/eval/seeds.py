@@ -17,9 +17,9 @@ from ..errors import InputError
 from .evaluate import SGBM_MODEL
 from ..presets import resolve_model
 
-# the paper's order, with its names for the variants
 # generator settings every synthetic split states (evaluate --synthetic-size); others name a split of its own
 SPLIT_SIZE_KEYS = ("height", "width", "max_disparity")
+# the paper's order, with its names for the variants
 VARIANT_LABELS = {"nonrecurrent": "non-recurrent", "wo_comp": "w/o comp", "wo_atten": "w/o atten", "full": "LRCR"}
 
 
