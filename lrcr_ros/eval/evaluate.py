@@ -61,6 +61,12 @@ def synthetic_test_settings(synthetic_size: str, settings: Sequence[str] = ()) -
     return apply_settings({"height": h, "width": w, "max_disparity": 64}, list(settings), "--synthetic-set")
 
 
+def synthetic_split_changes(generator: dict) -> dict:
+    """The settings of a synthetic split beyond those every split states (its size and maximum disparity, see
+    :func:`synthetic_test_settings`): what ``--synthetic-set`` changed, i.e. what makes it another split."""
+    return {k: v for k, v in generator.items() if k not in ("height", "width", "max_disparity")}
+
+
 def load_frames(dataset: str, root: str | None, frames: int | None, synthetic_size: str,
                 synthetic_settings: Sequence[str] = ()) -> list:
     """The evaluation samples (StereoSample) of a set; synthetic uses the held-out test seeds."""

@@ -14,11 +14,9 @@ from pathlib import Path
 
 from ..checkpoint import read_checkpoint
 from ..errors import InputError
-from .evaluate import SGBM_MODEL
+from .evaluate import SGBM_MODEL, synthetic_split_changes
 from ..presets import resolve_model
 
-# generator settings every synthetic split states (evaluate --synthetic-size); others name a split of its own
-SPLIT_SIZE_KEYS = ("height", "width", "max_disparity")
 # the paper's order, with its names for the variants
 VARIANT_LABELS = {"nonrecurrent": "non-recurrent", "wo_comp": "w/o comp", "wo_atten": "w/o atten", "full": "LRCR"}
 
@@ -118,7 +116,7 @@ def report(tables: list[Path], metric: str = "bad2") -> str:
             if row["model"] not in infos and row["model"] != SGBM_MODEL:
                 infos[row["model"]] = run_info(row["model"])
         title = f"{data['dataset']} ({data['frames']} frame(s)), post-processing: {data['postprocess']}"
-        extra = {k: v for k, v in data.get("synthetic", {}).items() if k not in SPLIT_SIZE_KEYS}
+        extra = synthetic_split_changes(data.get("synthetic", {}))
         if extra:  # another synthetic split (evaluate --synthetic-set): a section of its own
             title += ", generator: " + ", ".join(f"{k}={v}" for k, v in extra.items())
         merged.setdefault(title, []).extend(data["rows"])
