@@ -7,7 +7,7 @@
     # model: a preset name (default, fast, mccnn_wta, ...), a preset .yaml file or a .pt checkpoint
     model: default
     device: cpu                 # cpu, cuda or cuda:N
-    max_disparity: 0            # 0: the model's range (only WTA presets can change it)
+    max_disparity: 0            # 16..256 input px; 0: the model's range (default, fast and WTA presets take any range)
     threads: 0                  # torch CPU threads; 0: torch's default
     input_scale: 1.0            # 0.1..1: downscale the inputs before inference (outputs stay at input size)
 
@@ -26,7 +26,7 @@
       points2: false            # points2 (PointCloud2 xyz + intensity)
 
     # live parameters (take effect on the next pair); left out here, they default to the model preset's
-    # steps: 4
+    # steps: 4                  # 0..32; 0 skips the recurrent refinement (the input volume read out)
     # postprocess:
     #   subpixel: true
     #   lr_check: false

@@ -14,6 +14,7 @@ import torch
 from torch import Tensor
 
 from .errors import InputError
+from .model.coarse import guided_disparity, upsample_coarse_disparity
 from .model.comparative import consistency_error, induced_disparities
 from .model.disparity import parabola_subpixel, winner_takes_all
 from .model.postprocess import (PostProcessConfig, filter_disparity, left_right_fill, upsample_disparity,
@@ -128,8 +129,9 @@ class StereoPipeline:
     @classmethod
     def from_model(cls, name_or_path: str = "default", device: str = "cpu", max_disparity: int | None = None,
                    steps: int | None = None, threads: int | None = None) -> "StereoPipeline":
-        """Load a preset or checkpoint. ``max_disparity`` overrides the range (a WTA preset only, since the
-        LRCR's channels are its disparities); ``steps`` the number of recurrent steps."""
+        """Load a preset or checkpoint. ``max_disparity`` sets the range (presets that take any range: WTA and
+        coarse-to-fine LRCRs, see :meth:`Preset.with_max_disparity`); ``steps`` the number of recurrent steps
+        (0: the refinement skipped)."""
         if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
             raise InputError(f"device must be 'cpu' or 'cuda', got {device!r}")
         if device.startswith("cuda") and not torch.cuda.is_available():
@@ -137,11 +139,8 @@ class StereoPipeline:
         if threads:
             torch.set_num_threads(int(threads))
         preset = resolve_model(name_or_path)
-        if max_disparity is not None and int(max_disparity) != int(preset.max_disparity):
-            if preset.method != "wta":
-                raise InputError(f"model {preset.name!r} was trained for max_disparity {preset.max_disparity}; "
-                                 "a learned LRCR cannot change its range (use a WTA preset, or retrain)")
-            preset = replace(preset, max_disparity=int(max_disparity))
+        if max_disparity is not None:
+            preset = preset.with_max_disparity(int(max_disparity))
         pipe = cls(preset, load_stereo_model(preset), device)
         if steps is not None:
             pipe.set_steps(steps)
@@ -166,8 +165,9 @@ class StereoPipeline:
         return 1.0 / 16.0 if (self.is_learned or self.postprocess.subpixel) else 1.0 / float(self.preset.scale)
 
     def set_steps(self, steps: int) -> None:
-        if not 1 <= int(steps) <= 32:
-            raise InputError(f"steps must be in 1..32, got {steps}")
+        """Recurrent steps per pair; 0 skips the refinement (the LRCR's input volume read out instead)."""
+        if not 0 <= int(steps) <= 32:
+            raise InputError(f"steps must be in 0..32, got {steps}")
         self.steps = int(steps)
 
     def set_postprocess(self, **switches: object) -> None:
@@ -181,6 +181,9 @@ class StereoPipeline:
                 ) -> tuple[Tensor, Tensor, tuple[np.ndarray, np.ndarray]]:
         """Validate, convert to standardised gray at the working resolution; also return full-res guides."""
         validate_pair(left, right)
+        if self.max_disparity >= left.shape[1]:
+            raise InputError(f"max_disparity {self.max_disparity} is not smaller than the image width "
+                             f"{left.shape[1]}; choose a range below the width")
         gl, gr, guides = working_images(left, right, float(self.preset.scale), channel_order)
         tl = torch.from_numpy(gl)[None, None].to(self.device)
         tr = torch.from_numpy(gr)[None, None].to(self.device)
@@ -207,10 +210,9 @@ class StereoPipeline:
             t = time.perf_counter()
             vol_l, vol_r = self.model.aggregate(vol_l, vol_r, tl, tr)
             timings["aggregation"] = _ms(t)
-        t = time.perf_counter()
         work_guides = (unit_range(tl[0, 0].cpu().numpy()), unit_range(tr[0, 0].cpu().numpy()))
-        raw_steps, steps_run = self._disparity_steps(vol_l, vol_r, steps or self.steps, keep_steps, work_guides)
-        timings["lrcr" if self.is_learned else "wta"] = _ms(t)
+        raw_steps, steps_run = self._disparity_steps(vol_l, vol_r, self.steps if steps is None else int(steps),
+                                                     keep_steps, work_guides, right_view, timings)
         t = time.perf_counter()
         kept = [StepResult(*self._finish(s, size, guides, True)) for s in raw_steps] if keep_steps else []
         if kept:
@@ -224,37 +226,78 @@ class StereoPipeline:
                             steps_run, timings, self.name)
 
     def _disparity_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int, every_step: bool,
-                         guides: tuple[np.ndarray, np.ndarray]) -> tuple[list[tuple[Tensor, ...]], int]:
+                         guides: tuple[np.ndarray, np.ndarray], right_view: bool, timings: dict[str, float]
+                         ) -> tuple[list[tuple[Tensor, ...]], int]:
         """(disp_l, disp_r, att_l, att_r) at the working resolution, read out as configured, for every step or
-        only the last one; and the number of steps run. ``guides``: both views in [0, 1] at that resolution."""
+        only the last one; and the number of steps run. ``guides``: both views in [0, 1] at that resolution.
+        ``steps`` 0 reads out the LRCR's input volume instead of refining it (same read-out and filling)."""
         pp = self.postprocess
-        if self.model.lrcr is None:
+        t = time.perf_counter()
+        if self.model.lrcr is None or (steps == 0 and self.model.coarse is None):
             d_l, d_r = winner_takes_all(vol_l), winner_takes_all(vol_r)
             if pp.subpixel:
                 d_l, d_r = parabola_subpixel(vol_l, d_l), parabola_subpixel(vol_r, d_r)
+            timings["wta"] = _ms(t)
             i_l, i_r = induced_disparities(d_l, d_r)
             errors = consistency_error(d_l, i_l), consistency_error(d_r, i_r)
-            return [self._lr_fill(d_l, d_r, *errors, guides)], 1
-        out = self.model.refine(vol_l, vol_r, steps=steps, early_exit=self.early_exit, keep_costs=every_step)
+            return [self._lr_fill(d_l, d_r, *errors, guides, right_view, timings)], 0 if self.is_learned else 1
+        c_l, c_r = self.model.lrcr_volumes(vol_l, vol_r)
+        if self.model.coarse is not None:
+            timings["pool"] = _ms(t)
+        t = time.perf_counter()
+        if steps == 0:  # the coarse input volume's winners, through the same fine read-out
+            d_l, d_r = winner_takes_all(c_l), winner_takes_all(c_r)
+            i_l, i_r = induced_disparities(d_l, d_r)
+            coarse_steps = [(d_l, d_r, consistency_error(d_l, i_l), consistency_error(d_r, i_r), None, None)]
+            steps_run = 0
+        else:
+            out = self.model.refine(c_l, c_r, steps=steps, early_exit=self.early_exit, keep_costs=every_step,
+                                    step_times=timings)
+            coarse_steps = [(out.disp_left[k], out.disp_right[k], out.attention_left[k], out.attention_right[k],
+                             out.costs_left[k if every_step else -1], out.costs_right[k if every_step else -1])
+                            for k in (range(out.steps_run) if every_step else [out.steps_run - 1])]
+            steps_run = out.steps_run
+        timings["lrcr"] = _ms(t)
+        t = time.perf_counter()
         results = []
-        for k in range(out.steps_run) if every_step else [out.steps_run - 1]:
-            d_l, d_r = out.disp_left[k], out.disp_right[k]
-            if pp.subpixel:  # parabola around the winner of the step's cost tensor replaces the soft read-out
-                c_l, c_r = out.costs_left[k if every_step else -1], out.costs_right[k if every_step else -1]
-                d_l = parabola_subpixel(c_l, winner_takes_all(c_l))
-                d_r = parabola_subpixel(c_r, winner_takes_all(c_r))
-            results.append(self._lr_fill(d_l, d_r, out.attention_left[k], out.attention_right[k], guides))
-        return results, out.steps_run
+        for d_l, d_r, a_l, a_r, cost_l, cost_r in coarse_steps:
+            if self.model.coarse is not None:
+                d_l, d_r, a_l, a_r = self._fine_read_out(vol_l, vol_r, d_l, d_r, a_l, a_r)
+            elif pp.subpixel:  # parabola around the winner of the step's cost tensor replaces the soft read-out
+                d_l = parabola_subpixel(cost_l, winner_takes_all(cost_l))
+                d_r = parabola_subpixel(cost_r, winner_takes_all(cost_r))
+            results.append(self._lr_fill(d_l, d_r, a_l, a_r, guides, right_view, timings))
+        timings["fine_read_out"] = _ms(t) - timings.get("lr_fill", 0.0)
+        return results, steps_run
 
-    def _lr_fill(self, d_l: Tensor, d_r: Tensor, a_l: Tensor, a_r: Tensor, guides: tuple[np.ndarray, np.ndarray]
-                 ) -> tuple[Tensor, ...]:
-        """The left-right check and the filling of both views, when switched on."""
+    def _fine_read_out(self, vol_l: Tensor, vol_r: Tensor, d_l: Tensor, d_r: Tensor, a_l: Tensor, a_r: Tensor
+                       ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """Coarse disparities and attention -> the working resolution: the best cost of the working volume near
+        the upsampled coarse estimate (sub-pixel when configured); attention resampled."""
+        coarse = self.model.coarse
+        assert coarse is not None
+        f = self.model.pool_factor
+        size = tuple(vol_l.shape[-2:])
+        radius = coarse.window(f)
+        sub = self.postprocess.subpixel
+        fine_l = guided_disparity(vol_l, upsample_coarse_disparity(d_l, f, size), radius, sub)
+        fine_r = guided_disparity(vol_r, upsample_coarse_disparity(d_r, f, size), radius, sub)
+        return fine_l, fine_r, upsample_map(a_l, size), upsample_map(a_r, size)
+
+    def _lr_fill(self, d_l: Tensor, d_r: Tensor, a_l: Tensor, a_r: Tensor, guides: tuple[np.ndarray, np.ndarray],
+                 right_view: bool = True, timings: dict[str, float] | None = None) -> tuple[Tensor, ...]:
+        """The left-right check and the filling of the left view (and the right one when ``right_view``), when
+        switched on."""
         pp = self.postprocess
         if not pp.lr_check:
             return d_l, d_r, a_l, a_r
+        t = time.perf_counter()
         i_l, i_r = induced_disparities(d_l, d_r)
-        return (left_right_fill(d_l, i_l, pp.lr_threshold, "left", guides[0], pp),
-                left_right_fill(d_r, i_r, pp.lr_threshold, "right", guides[1], pp), a_l, a_r)
+        fill_l = left_right_fill(d_l, i_l, pp.lr_threshold, "left", guides[0], pp)
+        fill_r = left_right_fill(d_r, i_r, pp.lr_threshold, "right", guides[1], pp) if right_view else d_r
+        if timings is not None:
+            timings["lr_fill"] = round(timings.get("lr_fill", 0.0) + _ms(t), 2)
+        return fill_l, fill_r, a_l, a_r
 
     def _finish(self, step: tuple[Tensor, ...], size: tuple[int, int], guides: tuple[np.ndarray, np.ndarray],
                 right_view: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

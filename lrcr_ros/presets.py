@@ -10,7 +10,7 @@ import copy
 import math
 import os
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +21,7 @@ from .errors import InputError
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 WEIGHTS_DIR = PACKAGE_DIR / "weights"
+RANGE_LIMITS = (16, 256)  # the disparity ranges every any-range preset takes (max_disparity, input pixels)
 
 
 def config_dir() -> Path:
@@ -62,6 +63,7 @@ class Preset:
     postprocess: dict[str, Any] = field(default_factory=dict)
     aggregation: dict[str, Any] = field(default_factory=dict)
     cross_aggregation: dict[str, Any] = field(default_factory=dict)
+    coarse_lrcr: dict[str, Any] = field(default_factory=dict)
     pad_borders: bool = False
     source: str = ""
 
@@ -72,6 +74,28 @@ class Preset:
             raise InputError(f"preset {self.name!r}: scale must be in [0.05, 1], got {self.scale}")
         if int(self.max_disparity) < 2:
             raise InputError(f"preset {self.name!r}: max_disparity must be at least 2, got {self.max_disparity}")
+        if self.coarse_lrcr and self.method != "lrcr":
+            raise InputError(f"preset {self.name!r}: coarse_lrcr needs method lrcr")
+
+    @property
+    def any_range(self) -> bool:
+        """Whether the preset runs any disparity range in :data:`RANGE_LIMITS` with the same weights (WTA
+        presets and coarse-to-fine LRCRs); a plain LRCR's input channels are its disparities."""
+        return self.method == "wta" or bool(self.coarse_lrcr)
+
+    def with_max_disparity(self, max_disparity: int) -> "Preset":
+        """This preset at another disparity range; :class:`InputError` where it cannot change range."""
+        d = int(max_disparity)
+        if d == int(self.max_disparity):
+            return self
+        if not self.any_range:
+            raise InputError(f"model {self.name!r} was trained for max_disparity {self.max_disparity}; its LRCR "
+                             "reads one channel per disparity, so it cannot change range (the presets default "
+                             "and fast, and every WTA preset, take any range)")
+        lo, hi = RANGE_LIMITS
+        if not lo <= d <= hi:
+            raise InputError(f"max_disparity must be in {lo}..{hi}, got {d}")
+        return replace(self, max_disparity=d)
 
     @property
     def num_disparities(self) -> int:
@@ -87,7 +111,7 @@ class Preset:
     def to_dict(self) -> dict[str, Any]:
         return {k: copy.deepcopy(getattr(self, k)) for k in (
             "name", "description", "cost_network", "cost_head", "max_disparity", "scale", "method", "lrcr",
-            "weights", "postprocess", "aggregation", "cross_aggregation", "pad_borders")}
+            "weights", "postprocess", "aggregation", "cross_aggregation", "coarse_lrcr", "pad_borders")}
 
     @staticmethod
     def from_dict(d: dict[str, Any], source: str = "") -> "Preset":

@@ -22,15 +22,15 @@ def test_evaluate_synthetic_table_steps_and_summary(tmp_path: Path):
         {"preset": "fast", "size": "640x480", "median_ms": 900.0, "peak_mb": 90.0, "sgbm_ms": 40.0}]}))
     out = tmp_path / "ev"
     cmd = [sys.executable, "-m", "lrcr_ros", "evaluate", "--dataset", "synthetic", "--frames", "2",
-           "--synthetic-size", "64x128", "--rows", "mccnn_wta", "default", "--steps", "3", "--threads", "1",
+           "--synthetic-size", "64x128", "--rows", "mccnn_wta", "lrcr_full", "--steps", "3", "--threads", "1",
            "--benchmark", str(bench), "--output", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     table = json.loads((out / "table1.json").read_text())
     labels = [(r["model"], r["step"]) for r in table["rows"]]
     assert ("mccnn_wta", None) in labels and ("sgbm", None) in labels
-    if StereoPipeline.from_model("default").is_learned:
-        assert [s for m, s in labels if m == "default"] == [1, 2, 3]
+    # the recurrent row at every step, and at t = 0: the refinement skipped
+    assert [s for m, s in labels if m == "lrcr_full"] == [0, 1, 2, 3]
     # the WTA row equals the pipeline + metrics on the same held-out frames
     frames = load_frames("synthetic", None, 2, "64x128")
     assert frames[0].name == load_frames("synthetic", None, 1, "64x128")[0].name
@@ -52,7 +52,7 @@ def test_evaluate_any_checkpoint_as_its_own_row(tmp_path: Path):
     paper's rows; a wrong row or model name is one clear error before any work."""
     import lrcr_ros
 
-    ckpt = Path(lrcr_ros.__file__).parent / "weights" / "default.pt"
+    ckpt = Path(lrcr_ros.__file__).parent / "weights" / "lrcr_full.pt"
     out = tmp_path / "ev"
     base = [sys.executable, "-m", "lrcr_ros", "evaluate", "--dataset", "synthetic", "--frames", "1",
             "--synthetic-size", "64x128", "--steps", "2", "--threads", "1", "--output", str(out)]
@@ -60,13 +60,17 @@ def test_evaluate_any_checkpoint_as_its_own_row(tmp_path: Path):
                           text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = json.loads((out / "table1.json").read_text())["rows"]
-    assert [(r["model"], r["step"]) for r in rows] == [(str(ckpt), 1), (str(ckpt), 2), ("mccnn_wta", None),
-                                                       ("sgbm", None)]
+    assert [(r["model"], r["step"]) for r in rows] == [(str(ckpt), 0), (str(ckpt), 1), (str(ckpt), 2),
+                                                       ("mccnn_wta", None), ("sgbm", None)]
     # the checkpoint's row at its last step is the pipeline on that checkpoint
     f = load_frames("synthetic", None, 1, "64x128")[0]
     direct = pooled_metrics([(StereoPipeline.from_model(str(ckpt), steps=2)(f.left, f.right).disparity,
                               f.disparity, f.valid)])
-    assert np.isclose(rows[1]["bad2"], direct["bad2"]) and np.isclose(rows[1]["epe"], direct["epe"])
+    assert np.isclose(rows[2]["bad2"], direct["bad2"]) and np.isclose(rows[2]["epe"], direct["epe"])
+    # t = 0 is the same pipeline with the refinement skipped
+    skipped = pooled_metrics([(StereoPipeline.from_model(str(ckpt), steps=0)(f.left, f.right).disparity,
+                               f.disparity, f.valid)])
+    assert np.isclose(rows[0]["bad2"], skipped["bad2"]) and np.isclose(rows[0]["epe"], skipped["epe"])
     for extra, word in ((["--rows", "defualt"], "defualt"), (["--model", str(tmp_path / "none.pt")], "none.pt")):
         proc = subprocess.run(base + extra, capture_output=True, text=True, timeout=120)
         assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and word in proc.stderr, proc.stderr

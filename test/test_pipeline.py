@@ -182,7 +182,9 @@ def test_steps_and_early_exit_through_the_pipeline(tmp_path: Path) -> None:
     pipe.early_exit = 1.01  # attention < 1 everywhere: quiet after the first step
     assert pipe(left, right).steps_run == 1
     with pytest.raises(InputError, match="steps"):
-        pipe.set_steps(0)
+        pipe.set_steps(-1)
+    with pytest.raises(InputError, match="steps"):
+        pipe.set_steps(33)
     assert StereoPipeline.from_model(_lrcr_preset(tmp_path, "full", steps=4), steps=2).steps == 2
 
 
@@ -197,8 +199,10 @@ def test_max_disparity_override(tmp_path: Path, wta_pipe) -> None:
     left, right = _shifted_pair(22)  # beyond the 16 px range, inside 32
     interior = wide(left, right).disparity[12:-12, 34:-12]
     assert float((np.abs(interior - 22) < 1).mean()) > 0.95
-    with pytest.raises(InputError, match="cannot change its range"):
+    with pytest.raises(InputError, match="cannot change range"):
         StereoPipeline.from_model(_lrcr_preset(tmp_path), max_disparity=32)
+    with pytest.raises(InputError, match="16..256"):
+        StereoPipeline.from_model(_write_preset(tmp_path, "tiny"), max_disparity=300)
 
 
 def test_postprocess_switches_change_the_output(tmp_path: Path, motorcycle_small) -> None:

@@ -116,3 +116,44 @@ def test_bad_output_format(pair_dir: Path, tmp_path: Path) -> None:
     proc = _predict("--left", str(pair_dir / "left.png"), "--right", str(pair_dir / "right.png"),
                     "--output", str(tmp_path / "d.tiff"), "--model", str(pair_dir / "tiny.yaml"))
     _assert_one_line_error(proc, "unsupported format", ".pfm")
+
+
+def _coarse_preset(tmp_path: Path) -> Path:
+    """The shipped default's coarse-to-fine architecture, untrained (its weights do not change the range logic)."""
+    import yaml
+
+    from lrcr_ros.presets import resolve_model
+
+    data = resolve_model("lrcr_coarse").to_dict()
+    data.update(name="coarse_cli", lrcr={**data["lrcr"], "hidden": [4, 4, 4, 4], "head_channels": 8})
+    path = tmp_path / "coarse.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize("max_disparity", [16, 48, 150])
+def test_any_range_and_steps_zero_for_a_coarse_to_fine_preset(pair_dir: Path, tmp_path: Path,
+                                                             max_disparity: int) -> None:
+    preset = _coarse_preset(tmp_path)
+    for steps in ("0", "2"):
+        out = tmp_path / f"d{max_disparity}_{steps}.npy"
+        proc = _predict("--left", str(pair_dir / "left.png"), "--right", str(pair_dir / "right.png"),
+                        "--output", str(out), "--model", str(preset), "--max-disparity", str(max_disparity),
+                        "--steps", steps, "--threads", "1")
+        assert proc.returncode == 0, proc.stderr
+        record = json.loads(proc.stdout.strip().splitlines()[-1])
+        assert record["max_disparity"] == max_disparity and record["steps"] == int(steps)
+        disp = read_disparity(out)
+        assert disp.shape == (96, 160) and np.isfinite(disp).all()
+        assert 0 <= float(disp.min()) and float(disp.max()) <= max_disparity
+
+
+def test_a_range_out_of_limits_or_wider_than_the_image_is_one_clear_error(pair_dir: Path, tmp_path: Path) -> None:
+    preset = _coarse_preset(tmp_path)
+    base = ["--left", str(pair_dir / "left.png"), "--right", str(pair_dir / "right.png"),
+            "--output", str(tmp_path / "d.npy"), "--model", str(preset)]
+    _assert_one_line_error(_predict(*base, "--max-disparity", "8"), "16..256", "8")
+    _assert_one_line_error(_predict(*base, "--max-disparity", "300"), "16..256")
+    _assert_one_line_error(_predict(*base, "--max-disparity", "160"), "max_disparity 160", "width 160")
+    _assert_one_line_error(_predict(*base, "--steps", "-1"), "steps")
+    assert not (tmp_path / "d.npy").exists()

@@ -13,7 +13,7 @@ from lrcr_ros.data.synthetic import SyntheticConfig, generate_pair
 from lrcr_ros.eval.evaluate import SYNTHETIC_TEST_SEED
 from lrcr_ros.eval.metrics import disparity_metrics
 from lrcr_ros.pipeline import StereoPipeline
-from lrcr_ros.presets import WEIGHTS_DIR, config_dir, preset_names, resolve_model
+from lrcr_ros.presets import WEIGHTS_DIR, Preset, config_dir, preset_names, resolve_model
 from lrcr_ros.train.config import TrainConfig, load_train_config
 from lrcr_ros.train.lrcr_trainer import training_preset
 
@@ -75,7 +75,7 @@ def shipped_and_committed_config(path: Path) -> tuple[dict, Path]:
 @pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
 def test_each_checkpoint_was_trained_by_a_committed_training_config(path: Path):
     """The config stored beside the weights is what a committed config/train/*.yaml gives today (with its
-    output folder in runs/default), so scripts/train_default.sh reproduces what ships. A setting added to
+    output folder in runs/), so scripts/train_default.sh and scripts/train_coarse.sh reproduce what ships. A setting added to
     TrainConfig after the weights were trained must be at its default (the old computation)."""
     shipped, config = shipped_and_committed_config(path)
     committed = json.loads(json.dumps(load_train_config(config).to_dict(), default=str))
@@ -92,23 +92,31 @@ def test_each_checkpoint_embeds_the_preset_its_committed_config_trains(path: Pat
     (the base preset's pipeline with the run's LRCR settings), so a change to the base preset shows up here."""
     _, config = shipped_and_committed_config(path)
     expected = training_preset(load_train_config(config)).to_dict()
-    assert read_checkpoint(path)["preset"] == expected, config.name
+    stored = Preset.from_dict(read_checkpoint(path)["preset"]).to_dict()  # keys added since: their defaults
+    assert stored == expected, config.name
 
 
 PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method", "postprocess", "aggregation",
-                 "cross_aggregation", "pad_borders")
+                 "cross_aggregation", "coarse_lrcr", "pad_borders")
+# presets that run another preset's weights at another working resolution (the LRCR takes any range and scale)
+SHARED_WEIGHTS = {"fast": ("default", {"scale": 0.25})}
 
 
 def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
-    """``--model lrcr_ros/weights/default.pt`` and ``--model default`` run the same pipeline settings and LRCR
-    settings, so they give the same disparity."""
+    """``--model lrcr_ros/weights/coarse.pt`` and ``--model default`` run the same pipeline settings and LRCR
+    settings, so they give the same disparity (``fast`` runs the same weights at a quarter resolution)."""
     checked = 0
     for name in preset_names():
         preset = resolve_model(name)
         if not preset.weights or not (WEIGHTS_DIR / preset.weights).is_file():
             continue
         bare = resolve_model(str(WEIGHTS_DIR / preset.weights))
-        assert {k: getattr(bare, k) for k in PIPELINE_KEYS} == {k: getattr(preset, k) for k in PIPELINE_KEYS}, name
+        expected = {k: getattr(bare, k) for k in PIPELINE_KEYS}
+        if name in SHARED_WEIGHTS:  # the owner of the weights runs the bare checkpoint's pipeline; this one differs
+            owner, differences = SHARED_WEIGHTS[name]
+            assert resolve_model(owner).weights == preset.weights, name
+            expected.update(differences)
+        assert {k: getattr(preset, k) for k in PIPELINE_KEYS} == expected, name
         assert all(bare.lrcr.get(k) == v for k, v in preset.lrcr.items()), name
         checked += 1
     assert checked >= 4

@@ -37,8 +37,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--output", required=True, help="folder for bag/, report.json, report.md and figures")
     add_topic_arguments(p)
     p.add_argument("--model", default="default", help="preset name, preset .yaml or .pt checkpoint")
-    p.add_argument("--steps", type=int, help="recurrent steps T (LRCR presets)")
-    p.add_argument("--max-disparity", type=int, help="disparity range in input pixels (WTA presets only)")
+    p.add_argument("--steps", type=int, help="recurrent steps T (LRCR presets; 0: the refinement skipped)")
+    p.add_argument("--max-disparity", type=int, help="disparity range in input pixels, 16..256 (default, fast, WTA "
+                                                     "presets)")
     p.add_argument("--frames", type=int, help="evaluate only the first N frames")
     p.add_argument("--figure-frames", help="comma-separated frame indices for the montage (default: first, "
                    "middle, last)")

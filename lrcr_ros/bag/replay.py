@@ -46,7 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="do not start a stereo_node: replay into the one already running in --node-namespace")
     p.add_argument("--model", default="default", help="preset, preset .yaml or .pt for the node bag_replay starts")
     p.add_argument("--steps", type=int, help="recurrent steps T of the started node")
-    p.add_argument("--max-disparity", type=int, help="disparity range of the started node (WTA presets only)")
+    p.add_argument("--max-disparity", type=int, help="disparity range of the started node, 16..256 (default, fast, "
+                                                     "WTA presets)")
     p.add_argument("--threads", type=int, help="torch CPU threads of the started node")
     p.add_argument("--device", default="cpu", help="device of the started node (cpu, cuda)")
     p.add_argument("--params-file", help="extra ROS params file for the started node (applied after ours)")
@@ -168,7 +169,8 @@ class Playback:
         self.replay.wait(complete, 10.0)
 
 
-def _model_info(model: str, running: bool, fields: dict[str, Any]) -> dict[str, Any]:
+def _model_info(model: str, running: bool, fields: dict[str, Any], max_disparity: int | None = None,
+                steps: int | None = None) -> dict[str, Any]:
     info: dict[str, Any] = {"name": "(running stereo_node)", "description": "a node bag_replay did not start",
                             "learned": False, "max_disparity": None, "steps": None}
     if not running:
@@ -176,8 +178,9 @@ def _model_info(model: str, running: bool, fields: dict[str, Any]) -> dict[str, 
 
         preset = resolve_model(model)
         info.update(name=preset.name, description=preset.description or preset.name,
-                    learned=preset.method == "lrcr", max_disparity=int(preset.max_disparity),
-                    steps=int(preset.lrcr.get("steps", 1)) if preset.method == "lrcr" else 1)
+                    learned=preset.method == "lrcr", max_disparity=int(max_disparity or preset.max_disparity),
+                    steps=(int(preset.lrcr.get("steps", 1)) if steps is None else int(steps))
+                    if preset.method == "lrcr" else 1)
     info.update(delta_d=fields.get("delta_d"), min_disparity=fields.get("min_disparity"),
                 message_max_disparity=fields.get("max_disparity"))
     return info
@@ -294,7 +297,7 @@ def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 
             notes = [f"node {'started by bag_replay' if node else 'already running'} in namespace "
                      f"{namespace or '/'}, discovered after {ready_s:.1f} s; "
                      + ("lockstep publishing" if lockstep else f"published at {rate_scale:g} x the bag's rate")]
-            report = recorder.report("bag_replay", bag, plan, _model_info(model, use_running_node, fields), wall,
+            report = recorder.report("bag_replay", bag, plan, _model_info(model, use_running_node, fields, max_disparity, steps), wall,
                                      extra, notes)
         final = staged.final
         report["output_bag"] = str(final / "bag")

@@ -50,8 +50,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fast run: 2 runs, short budgets, scaling sweeps at the smallest size")
     p.add_argument("--no-scaling", action="store_true", help="skip the resolution / max_disparity / steps section")
     p.add_argument("--scaling-preset", default="default", help="preset for the resolution sweep")
-    p.add_argument("--disparity-preset", default="mccnn_wta", help="WTA preset for the max_disparity sweep")
-    p.add_argument("--disparities", default="32,64,128", help="max_disparity values of that sweep")
+    p.add_argument("--disparity-preset", default="default", help="preset for the max_disparity sweep (one that takes "
+                                                                  "any range: default, fast or a WTA preset)")
+    p.add_argument("--disparities", default="64,128,256", help="max_disparity values of that sweep")
     p.add_argument("--steps-preset", help="LRCR preset for the steps sweep (default: a trained LRCR preset, "
                                           "else an untrained one, whose random weights time the same)")
     p.add_argument("--max-steps", type=int, default=5, help="steps 1..N in the steps sweep")

@@ -17,7 +17,7 @@ from .sgbm import sgbm_disparity
 from .table import PAPER_ROWS, ResultRow, TableRow, markdown_table
 
 SYNTHETIC_TEST_SEED = 1_000_000_000  # the synthetic test split: never among the training seeds
-DATASETS = ("motorcycle", "synthetic", "kitti2015", "middlebury2014", "sceneflow")
+DATASETS = ("motorcycle", "synthetic", "kitti2015", "middlebury2014", "sceneflow", "pairs")
 POSTPROCESS_MODES = ("preset", "none")
 SGBM_MODEL = "sgbm"  # the model name of the StereoSGBM reference row in table1.json
 # switched off by --postprocess none (the parabola sub-pixel read-out stays: it is part of the read-out)
@@ -27,7 +27,12 @@ POSTPROCESS_OFF = {"lr_check": False, "median": False, "bilateral": False, "weig
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dataset", default="motorcycle", choices=DATASETS,
                    help="evaluation set (motorcycle: the Middlebury pair in scikit-image)")
-    p.add_argument("--root", help="dataset folder (kitti2015, middlebury2014, sceneflow)")
+    p.add_argument("--root", help="dataset folder (kitti2015, middlebury2014, sceneflow, pairs: NAME/left.png, "
+                                  "right.png, disp_left.npy or .pfm, index.json for the domains)")
+    p.add_argument("--pairs", nargs="+", metavar="NAME", help="--dataset pairs: evaluate these pairs only")
+    p.add_argument("--no-steps-zero", dest="steps_zero", action="store_false",
+                   help="--dataset pairs: leave out the --steps 0 row of each learned model")
+    p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--frames", type=int, help="evaluate the first N frames only")
     p.add_argument("--synthetic-size", default="240x320", help="HxW of synthetic test pairs")
     p.add_argument("--synthetic-set", dest="synthetic_settings", action="append", default=[], metavar="KEY=VALUE",
@@ -39,7 +44,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", dest="models", action="append", default=[], metavar="MODEL",
                    help="also evaluate this preset or checkpoint (a preset name, preset YAML or .pt, e.g. a "
                         "training run's last.pt) as a row of its own, at every step if it has steps; repeatable")
-    p.add_argument("--steps", type=int, default=5, help="recurrent steps for the recurrent rows")
+    p.add_argument("--steps", type=int, default=5, help="recurrent steps for the recurrent rows (each also gets "
+                                                         "a t=0 row: the refinement skipped; 0: that row only)")
     p.add_argument("--mask", choices=("all", "noc"), default="all",
                    help="all: every pixel with ground truth; noc: non-occluded ones (where the set has them)")
     p.add_argument("--postprocess", choices=POSTPROCESS_MODES, default="preset",
@@ -117,19 +123,26 @@ def evaluate_row(row: TableRow, frames: list, steps: int, mask: str, d1: bool, p
     splits: dict[int, list] = {}
     times, keep = [], {}
     for i, s in enumerate(frames):
-        t0 = time.perf_counter()
-        res = pipe(s.left, s.right, keep_steps=row.recurrent, right_view=raw,
-                   steps=steps if row.recurrent else None)
-        times.append((time.perf_counter() - t0) * 1000.0)
         gt, valid = s.disparity, _mask(s, mask)
-        views = [(st.disparity, st.disparity_right) for st in res.steps] if row.recurrent else \
-            [(res.disparity, res.disparity_right)]
-        for k, (pred, pred_r) in enumerate(views, start=1):
+        views = []
+        if row.recurrent:  # t = 0: the refinement skipped (the LRCR's input volume, same read-out and filling)
+            res0 = pipe(s.left, s.right, right_view=raw, steps=0)
+            views.append((0, res0.disparity, res0.disparity_right))
+        t0 = time.perf_counter()
+        if not row.recurrent or steps > 0:
+            res = pipe(s.left, s.right, keep_steps=row.recurrent, right_view=raw,
+                       steps=steps if row.recurrent else None)
+            views += [(k, st.disparity, st.disparity_right) for k, st in enumerate(res.steps, start=1)] \
+                if row.recurrent else [(1, res.disparity, res.disparity_right)]
+        else:
+            res = res0
+        times.append((time.perf_counter() - t0) * 1000.0)
+        for k, pred, pred_r in views:
             per_step.setdefault(k, []).append((pred, gt, valid))
             if raw:
                 splits.setdefault(k, []).append((pred, pred_r, gt, valid))
         if i == 0:
-            keep = {"disparities": [v[0] for v in views],
+            keep = {"disparities": [v[1] for v in views if v[0] > 0 or len(views) == 1],
                     "attentions": [st.attention for st in res.steps] or [res.attention]}
     ms = float(np.mean(times))
     out = [ResultRow(row.label, row.model, k if row.recurrent else None, pooled_metrics(v, d1), ms,
@@ -183,6 +196,11 @@ def run(args: argparse.Namespace) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     out_dir = Path(args.output)
+    if args.dataset == "pairs":  # a table of its own: per-domain headline metrics, each pair at its own range
+        from .pairs import run_pairs
+
+        run_pairs(args.root, args.models, out_dir, args.steps_zero, args.device, args.pairs)
+        return 0
     out_dir.mkdir(parents=True, exist_ok=True)
     unknown = sorted(set(args.rows or ()) - {r.model for r in PAPER_ROWS})
     if unknown:
@@ -249,7 +267,7 @@ def run(args: argparse.Namespace) -> int:
             flat[r.label] = (r.metrics["bad2"], r.metrics["epe"])
     plot_error_vs_step({k: v for k, v in series.items() if v}, flat, out_dir / "error_vs_step.png",
                        f"{args.dataset}: error against recurrent step")
-    fig_model = "default" if "default" in first_frame else next(iter(first_frame), None)
+    fig_model = next((m for m in ("lrcr_full", "default") if m in first_frame), next(iter(first_frame), None))
     if fig_model is not None:
         idx = min(args.figure_frame, len(frames) - 1)
         s = frames[idx]

@@ -21,7 +21,7 @@ PAPER_ROWS: tuple[TableRow, ...] = (
     TableRow("non-recurrent", "lrcr_nonrecurrent"),
     TableRow("w/o comp", "lrcr_wo_comp", recurrent=True),
     TableRow("w/o atten", "lrcr_wo_atten", recurrent=True),
-    TableRow("LRCR", "default", recurrent=True),
+    TableRow("LRCR", "lrcr_full", recurrent=True),
 )
 
 

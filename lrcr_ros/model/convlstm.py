@@ -39,8 +39,10 @@ class ConvLSTMCell(nn.Module):
         z = like.new_zeros((b, self.hidden_channels, h, w))
         return z, z
 
-    def forward(self, x: Tensor, state: State | None = None) -> State:
-        gates = self.conv_x(x)
+    def forward(self, x: Tensor | None, state: State | None = None, x_gates: Tensor | None = None) -> State:
+        """One step; ``x_gates`` (``conv_x(x)`` computed by the caller, e.g. split over a fixed part of the
+        input) replaces ``x``."""
+        gates = self.conv_x(x) if x_gates is None else x_gates
         if state is None:
             h_prev = c_prev = None
         else:
@@ -70,10 +72,12 @@ class StackedConvLSTM(nn.Module):
         self.layers = nn.ModuleList(layers)
         self.out_channels = hidden[-1]
 
-    def forward(self, x: Tensor, states: list[State] | None = None) -> tuple[Tensor, list[State]]:
+    def forward(self, x: Tensor | None, states: list[State] | None = None,
+                first_gates: Tensor | None = None) -> tuple[Tensor, list[State]]:
+        """``first_gates``: the first layer's input convolution, precomputed (then ``x`` is not read)."""
         new_states: list[State] = []
         for k, layer in enumerate(self.layers):
-            h, c = layer(x, None if states is None else states[k])
+            h, c = layer(x, None if states is None else states[k], first_gates if k == 0 else None)
             new_states.append((h, c))
             x = h
         return x, new_states

@@ -4,7 +4,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+import time
+
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ..settings import Settings
@@ -127,11 +130,23 @@ class ViewNetwork(nn.Module):
             nn.init.zeros_(self.head[-1].weight)
             nn.init.zeros_(self.head[-1].bias)
 
+    def cost_gates(self, cost: Tensor) -> Tensor:
+        """The first ConvLSTM layer's input convolution of the cost volume alone (with its bias): the volume is
+        the same at every step, so this part of ``conv_x(concat(cost, error))`` is computed once per frame."""
+        conv = self.lstm.layers[0].conv_x
+        return F.conv2d(cost, conv.weight[:, : cost.shape[1]], conv.bias, padding=conv.padding)
+
     def forward(self, cost: Tensor, error: Tensor, state: list[State] | None,
-                previous: Tensor | None = None) -> tuple[Tensor, list[State]]:
+                previous: Tensor | None = None, cost_gates: Tensor | None = None) -> tuple[Tensor, list[State]]:
         """The refined cost tensor; a residual head adds ``previous`` (the last step's) or the scaled input;
-        with ``attention_gate`` the update to ``previous`` is weighted by ``error`` per pixel."""
-        h, state = self.lstm(torch.cat([cost, error], dim=1), state)
+        with ``attention_gate`` the update to ``previous`` is weighted by ``error`` per pixel. ``cost_gates``:
+        :meth:`cost_gates` of ``cost``, computed once for all steps (the same result as without it)."""
+        if cost_gates is None:
+            h, state = self.lstm(torch.cat([cost, error], dim=1), state)
+        else:
+            conv = self.lstm.layers[0].conv_x
+            gates = cost_gates + F.conv2d(error, conv.weight[:, cost.shape[1]:], padding=conv.padding)
+            h, state = self.lstm(None, state, first_gates=gates)
         out = self.head(h)
         if self.attention_gate and previous is not None:
             out = out * error
@@ -154,19 +169,26 @@ class LRCR(nn.Module):
             if cfg.variant == "full" else [])
 
     # -- helpers for the two layouts (shared weights on flipped right views, or two networks) -----------------
-    def _run_views(self, cost_l: Tensor, cost_r: Tensor, err_l: Tensor, err_r: Tensor, states,
+    def _view_inputs(self, cost_l: Tensor, cost_r: Tensor) -> list[tuple[Tensor, Tensor]]:
+        """Per view network: (its cost volume, that volume's first-layer gates), fixed over the steps."""
+        if self.cfg.share_views:
+            cost = torch.cat([cost_l, cost_r.flip(-1)], 0)
+            return [(cost, self.views[0].cost_gates(cost))]
+        return [(cost_l, self.views[0].cost_gates(cost_l)), (cost_r, self.views[1].cost_gates(cost_r))]
+
+    def _run_views(self, inputs: list[tuple[Tensor, Tensor]], err_l: Tensor, err_r: Tensor, states,
                    previous: tuple[Tensor, Tensor] | None = None):
         if self.cfg.share_views:
-            b = cost_l.shape[0]
-            cost = torch.cat([cost_l, cost_r.flip(-1)], 0)
+            b = err_l.shape[0]
+            (cost, gates), = inputs
             err = torch.cat([err_l, err_r.flip(-1)], 0)
             prev = None if previous is None else torch.cat([previous[0], previous[1].flip(-1)], 0)
-            out, states = self.views[0](cost, err, states, prev)
+            out, states = self.views[0](cost, err, states, prev, gates)
             return out[:b], out[b:].flip(-1), states
         st_l, st_r = states if states is not None else (None, None)
         prev_l, prev_r = previous if previous is not None else (None, None)
-        out_l, st_l = self.views[0](cost_l, err_l, st_l, prev_l)
-        out_r, st_r = self.views[1](cost_r, err_r, st_r, prev_r)
+        out_l, st_l = self.views[0](inputs[0][0], err_l, st_l, prev_l, inputs[0][1])
+        out_r, st_r = self.views[1](inputs[1][0], err_r, st_r, prev_r, inputs[1][1])
         return out_l, out_r, (st_l, st_r)
 
     def _compare(self, d_l: Tensor, d_r: Tensor, i_l: Tensor, i_r: Tensor) -> tuple[Tensor, Tensor]:
@@ -192,12 +214,14 @@ class LRCR(nn.Module):
         return self._compare(d_l, d_r, i_l, i_r)
 
     def forward(self, cost_left: Tensor, cost_right: Tensor, steps: int | None = None,
-                early_exit: float | None = None, keep_costs: bool = True) -> LRCROutput:
+                early_exit: float | None = None, keep_costs: bool = True,
+                step_times: dict[str, float] | None = None) -> LRCROutput:
         """Run ``steps`` (default: the config's; 1 for the non-recurrent variant) refinement steps.
 
         ``early_exit`` (default: the config's) stops after a step whose attention maps of both views have a mean
         below the threshold. Returns every step's disparities and attention maps for both views, and every
         step's cost tensors, or with ``keep_costs`` False only the last step's (memory: D x H x W a view).
+        ``step_times`` receives each step's milliseconds (``lrcr_step_1`` ...).
         """
         cfg = self.cfg
         steps = 1 if cfg.variant == "nonrecurrent" else (steps or cfg.steps)
@@ -214,8 +238,10 @@ class LRCR(nn.Module):
         states = None
         out = LRCROutput()
         previous = None
-        for _ in range(steps):
-            c_l, c_r, states = self._run_views(cost_left, cost_right, err_l, err_r, states, previous)
+        t = time.perf_counter()
+        inputs = self._view_inputs(cost_left, cost_right)
+        for step in range(steps):
+            c_l, c_r, states = self._run_views(inputs, err_l, err_r, states, previous)
             if cfg.accumulate:
                 previous = (c_l, c_r)
             d_l, d_r = self.read_out(c_l), self.read_out(c_r)
@@ -229,6 +255,9 @@ class LRCR(nn.Module):
                 out.costs_right.clear()
             out.costs_left.append(c_l)
             out.costs_right.append(c_r)
+            if step_times is not None:
+                step_times[f"lrcr_step_{step + 1}"] = round((time.perf_counter() - t) * 1000.0, 2)
+                t = time.perf_counter()
             if early_exit is not None and early_exit > 0 and cfg.has_error_maps and (
                     float(err_l.detach().mean()) < early_exit and float(err_r.detach().mean()) < early_exit):
                 break

@@ -3,18 +3,27 @@
 For each path direction r the aggregated cost is
 ``L_r(p, d) = C(p, d) + min(L_r(p-r, d), L_r(p-r, d+-1) + P1, min_k L_r(p-r, k) + P2) - min_k L_r(p-r, k)``
 and the result is the mean over the four paths (left, right, up, down). P2 is divided by ``1 + |dI| / gradient_scale`` across image edges
-(when a guide image is given), so disparity jumps are cheap where the image has an edge. Runs on torch tensors,
-vectorised across the scanlines of each direction.
+(when a guide image is given), so disparity jumps are cheap where the image has an edge.
+
+Two implementations of the same recurrence: a compiled one (numba, CPU tensors: inference and the training
+volumes) and one in torch, vectorised across the scanlines of each direction (CUDA tensors, and the
+reference the compiled one is tested against).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
 import torch
 from torch import Tensor
 
 from ..settings import Settings
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a pinned requirement; torch is the fallback
+    numba = None
 
 
 @dataclass
@@ -65,7 +74,114 @@ def _edge_penalty(guide: Tensor | None, p2: float, scale: float, axis: int) -> T
 
 
 def sgm_aggregate(cost: Tensor, cfg: SGMConfig, guide: Tensor | None = None) -> Tensor:
-    """(B, D, H, W) cost -> aggregated cost of the same shape (mean over the path directions)."""
+    """(B, D, H, W) cost -> aggregated cost of the same shape (mean over the path directions).
+
+    CPU tensors take the compiled path (:func:`sgm_aggregate_compiled`), others torch's (neither passes
+    gradients: the volumes the LRCR trains on are computed once, without them).
+    """
+    if numba is not None and cost.device.type == "cpu":
+        return sgm_aggregate_compiled(cost, cfg, guide)
+    return sgm_aggregate_torch(cost, cfg, guide)
+
+
+def edge_penalties(guide: Tensor | None, cfg: SGMConfig, shape: tuple[int, int, int]) -> tuple[Tensor, Tensor]:
+    """(B, H, W) P2 of entering each pixel from its left neighbour and from the one above."""
+    p2x = _edge_penalty(guide, cfg.p2, cfg.gradient_scale, -1)
+    p2y = _edge_penalty(guide, cfg.p2, cfg.gradient_scale, -2)
+    full = torch.full(shape, float(cfg.p2))
+    return (full if p2x is None else p2x.float().cpu()), (full if p2y is None else p2y.float().cpu())
+
+
+def sgm_aggregate_compiled(cost: Tensor, cfg: SGMConfig, guide: Tensor | None = None) -> Tensor:
+    """:func:`sgm_aggregate_torch` as one compiled pass (numba, parallel over scanlines), on the CPU."""
+    if numba is None:
+        raise RuntimeError("numba is not installed")
+    b, dnum, h, w = cost.shape
+    pen_x, pen_y = edge_penalties(guide, cfg, (b, h, w))
+    hwd = np.ascontiguousarray(cost.detach().float().numpy().transpose(0, 2, 3, 1))  # (B, H, W, D)
+    total = _sgm_kernel()(hwd, np.ascontiguousarray(pen_x.numpy()), np.ascontiguousarray(pen_y.numpy()),
+                          np.float32(cfg.p1))
+    return torch.from_numpy(total).permute(0, 3, 1, 2).contiguous().to(cost.dtype)
+
+
+_KERNEL = None
+
+
+def _sgm_kernel():
+    """Compile the four-path kernel once per process (numba caches the machine code on disk)."""
+    global _KERNEL
+    if _KERNEL is None:
+        _KERNEL = numba.njit(parallel=True, fastmath=True, cache=True)(_sgm_four_paths)
+    return _KERNEL
+
+
+def _sgm_four_paths(cost, pen_x, pen_y, p1):  # pragma: no cover - runs compiled
+    """(N, H, W, D) cost, (N, H, W) penalties -> mean over the 4 paths, (N, H, W, D) float32."""
+    n_img, h, w, dnum = cost.shape
+    total = np.zeros((n_img, h, w, dnum), np.float32)
+    for job in numba.prange(n_img * h):  # rows: left to right, then right to left
+        n, y = job // h, job % h
+        prev = np.empty(dnum, np.float32)
+        cur = np.empty(dnum, np.float32)
+        for direction in range(2):
+            x0 = 0 if direction == 0 else w - 1
+            step = 1 if direction == 0 else -1
+            pmin = np.float32(np.inf)
+            for d in range(dnum):
+                prev[d] = cost[n, y, x0, d]
+                total[n, y, x0, d] += prev[d]
+                pmin = min(pmin, prev[d])
+            x = x0 + step
+            for _ in range(w - 1):
+                p2 = pen_x[n, y, x] if direction == 0 else pen_x[n, y, x - step]
+                new_min = np.float32(np.inf)
+                for d in range(dnum):
+                    v = min(prev[d], pmin + p2)
+                    if d > 0:
+                        v = min(v, prev[d - 1] + p1)
+                    if d < dnum - 1:
+                        v = min(v, prev[d + 1] + p1)
+                    nv = cost[n, y, x, d] + v - pmin
+                    cur[d] = nv
+                    total[n, y, x, d] += nv
+                    new_min = min(new_min, nv)
+                prev, cur = cur, prev
+                pmin = new_min
+                x += step
+    for job in numba.prange(n_img * w):  # columns: top to bottom, then bottom to top
+        n, x = job // w, job % w
+        prev = np.empty(dnum, np.float32)
+        cur = np.empty(dnum, np.float32)
+        for direction in range(2):
+            y0 = 0 if direction == 0 else h - 1
+            step = 1 if direction == 0 else -1
+            pmin = np.float32(np.inf)
+            for d in range(dnum):
+                prev[d] = cost[n, y0, x, d]
+                total[n, y0, x, d] += prev[d]
+                pmin = min(pmin, prev[d])
+            y = y0 + step
+            for _ in range(h - 1):
+                p2 = pen_y[n, y, x] if direction == 0 else pen_y[n, y - step, x]
+                new_min = np.float32(np.inf)
+                for d in range(dnum):
+                    v = min(prev[d], pmin + p2)
+                    if d > 0:
+                        v = min(v, prev[d - 1] + p1)
+                    if d < dnum - 1:
+                        v = min(v, prev[d + 1] + p1)
+                    nv = cost[n, y, x, d] + v - pmin
+                    cur[d] = nv
+                    total[n, y, x, d] += nv
+                    new_min = min(new_min, nv)
+                prev, cur = cur, prev
+                pmin = new_min
+                y += step
+    return total * np.float32(0.25)
+
+
+def sgm_aggregate_torch(cost: Tensor, cfg: SGMConfig, guide: Tensor | None = None) -> Tensor:
+    """(B, D, H, W) cost -> aggregated cost, in torch (any device, differentiable)."""
     b, dnum, h, w = cost.shape
     total = torch.zeros_like(cost)
     p2x = _edge_penalty(guide, cfg.p2, cfg.gradient_scale, -1)

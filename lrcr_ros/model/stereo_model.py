@@ -12,6 +12,7 @@ from ..errors import InputError
 from ..presets import Preset
 from .cost_net import MCCNN_CHANNELS, CostNetSpec, MatchingCostNet, load_pretrained_mccnn
 from .cbca import CBCAConfig, cross_aggregate_pair
+from .coarse import CoarseConfig, pool_volume
 from .cost_volume import cost_volumes
 from .lrcr import LRCR, LRCRConfig, LRCROutput
 from .sgm import SGMConfig, sgm_aggregate
@@ -30,8 +31,19 @@ def build_cost_net(preset: Preset, load_pretrained: bool = True) -> MatchingCost
     return MatchingCostNet(spec)
 
 
+def coarse_config(preset: Preset) -> CoarseConfig | None:
+    """The preset's coarse-to-fine settings, or None for an LRCR at the working resolution (or WTA)."""
+    return CoarseConfig.from_dict(preset.coarse_lrcr) if preset.coarse_lrcr else None
+
+
+def lrcr_levels(preset: Preset) -> int:
+    """The disparities the LRCR's channels stand for: the coarse levels, or the working-resolution range."""
+    coarse = coarse_config(preset)
+    return coarse.levels if coarse is not None else preset.num_disparities
+
+
 def lrcr_config(preset: Preset) -> LRCRConfig:
-    return LRCRConfig.from_dict({**preset.lrcr, "num_disparities": preset.num_disparities})
+    return LRCRConfig.from_dict({**preset.lrcr, "num_disparities": lrcr_levels(preset)})
 
 
 # LRCR settings that change what trained weights compute without changing their shapes (the loader's strict
@@ -52,7 +64,7 @@ def check_trained_lrcr_settings(preset: Preset, ckpt: dict, path: Path) -> None:
     if preset.method != "lrcr" or saved is None:
         return
     try:
-        trained = LRCRConfig.from_dict({**saved, "num_disparities": preset.num_disparities})
+        trained = LRCRConfig.from_dict({**saved, "num_disparities": lrcr_levels(preset)})
     except InputError:
         return  # settings of another version of the package: the strict state-dict check speaks for them
     ours = lrcr_config(preset)
@@ -73,6 +85,7 @@ class StereoModel(nn.Module):
         self.cross_aggregation = CBCAConfig.from_dict(preset.cross_aggregation or {})
         self.aggregation = SGMConfig.from_dict(preset.aggregation or {})
         self.lrcr: LRCR | None = LRCR(lrcr_config(preset)) if preset.method == "lrcr" else None
+        self.coarse: CoarseConfig | None = coarse_config(preset)
 
     @property
     def num_disparities(self) -> int:
@@ -128,11 +141,25 @@ class StereoModel(nn.Module):
             vol_l, vol_r = vol_l[..., pad:-pad].contiguous(), vol_r[..., pad:-pad].contiguous()
         return vol_l, vol_r
 
+    @property
+    def pool_factor(self) -> int:
+        """How much the LRCR's volume is pooled from the working resolution's (1: the LRCR runs there)."""
+        return self.coarse.pool_factor(self.num_disparities) if self.coarse is not None else 1
+
+    def lrcr_volumes(self, vol_l: Tensor, vol_r: Tensor) -> tuple[Tensor, Tensor]:
+        """The volumes the LRCR refines: pooled to its levels (coarse-to-fine presets), else unchanged."""
+        if self.coarse is None:
+            return vol_l, vol_r
+        f, k = self.pool_factor, self.coarse.levels
+        return pool_volume(vol_l, f, k), pool_volume(vol_r, f, k)
+
     def refine(self, vol_l: Tensor, vol_r: Tensor, steps: int | None = None,
-               early_exit: float | None = None, keep_costs: bool = True) -> LRCROutput:
+               early_exit: float | None = None, keep_costs: bool = True,
+               step_times: dict[str, float] | None = None) -> LRCROutput:
         if self.lrcr is None:
             raise RuntimeError("this preset has no LRCR (method: wta)")
-        return self.lrcr(vol_l, vol_r, steps=steps, early_exit=early_exit, keep_costs=keep_costs)
+        return self.lrcr(vol_l, vol_r, steps=steps, early_exit=early_exit, keep_costs=keep_costs,
+                         step_times=step_times)
 
 
 def load_stereo_model(preset: Preset) -> StereoModel:

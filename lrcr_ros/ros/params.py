@@ -42,8 +42,9 @@ STATIC_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("model", "default", "preset name (default, fast, mccnn_wta, ...), a preset .yaml file or a .pt "
               "checkpoint"),
     ParamSpec("device", "cpu", "torch device: cpu, cuda or cuda:N"),
-    ParamSpec("max_disparity", 0, "disparity search range in input pixels; 0 keeps the model's (only WTA "
-              "presets can change it)", int_range=(0, 1024)),
+    ParamSpec("max_disparity", 0, "disparity search range in input pixels, 16..256; 0 keeps the model's "
+              "(default, fast and the WTA presets take any range; the paper presets keep theirs)",
+              int_range=(0, 256)),
     ParamSpec("threads", 0, "torch CPU threads; 0 keeps torch's default", int_range=(0, 256)),
     ParamSpec("input_scale", 1.0, "downscale factor applied to the input images before inference; outputs are "
               "upsampled back to the input size", float_range=(0.1, 1.0)),
@@ -68,8 +69,9 @@ STATIC_PARAMS: tuple[ParamSpec, ...] = (
 def live_params(steps: int, postprocess: dict[str, Any]) -> tuple[ParamSpec, ...]:
     """Parameters that change without a restart; defaults from the loaded model."""
     return (
-        ParamSpec("steps", int(steps), "recurrent LRCR steps per pair (the model's by default; no effect on a "
-                  "WTA model)", live=True, int_range=(1, 32)),
+        ParamSpec("steps", int(steps), "recurrent LRCR steps per pair (the model's by default; 0 skips the "
+                  "refinement: the LRCR's input volume read out; no effect on a WTA model)", live=True,
+                  int_range=(0, 32)),
         ParamSpec("postprocess.subpixel", bool(postprocess["subpixel"]), "parabola sub-pixel read-out",
                   live=True),
         ParamSpec("postprocess.lr_check", bool(postprocess["lr_check"]), "left-right consistency check, "

@@ -64,6 +64,11 @@ class TrainConfig:
     val_every: int = 1  # epochs
     checkpoint_every: int = 1  # epochs
     real_validation: bool = True  # log metrics on the Motorcycle pair (monitoring only, never trained on)
+    # real pairs that choose the checkpoint: {root: DIR, names: [...]} (lrcr_ros/data/pairs.py's layout); every
+    # validation then scores them (geometric mean over domains of the headline errors, each pair at its own
+    # range) and keeps the best so far as best.pt. A root that does not exist skips it with a warning.
+    validation_pairs: dict[str, Any] = field(default_factory=dict)
+    val_every_iterations: int = 0  # also validate every this many iterations (0: at epoch ends only)
     data: DataConfig = field(default_factory=DataConfig)
     # cost-network patch training
     patches_per_batch: int = 256

@@ -31,7 +31,8 @@ from .log import CSVLog, plot_curves
 from .volumes import VolumeBatch, VolumeSet
 
 LOG_COLUMNS = ["iteration", "epoch", "lr", "loss", "loss_first", "loss_last", "val_epe", "val_bad2",
-               "val_epe_first", "val_bad2_first", "real_epe", "real_bad2", "seconds"]
+               "val_epe_first", "val_bad2_first", "real_epe", "real_bad2", "pairs_geo", "pairs_geo_steps0",
+               "seconds"]
 
 
 def seed_everything(seed: int) -> None:
@@ -149,6 +150,7 @@ def volume_set(model: StereoModel, cfg: TrainConfig, preset: Preset, n: int, dat
                   **{k: getattr(preset, k) for k in ("cost_network", "cost_head", "max_disparity", "scale",
                                                       "aggregation", "pad_borders")},
                   **({"cross_aggregation": preset.cross_aggregation} if preset.cross_aggregation else {}),
+                  **({"coarse_lrcr": preset.coarse_lrcr} if preset.coarse_lrcr else {}),
                   **({"loss_pixels": loss_pixels} if loss_pixels != "all" else {})}
     key = hashlib.sha1(json.dumps(key_fields, sort_keys=True, default=str).encode()).hexdigest()[:16]
     path = Path(cfg.cache_dir) / f"volumes_{key}.pt" if cfg.cache_dir else None
@@ -196,6 +198,53 @@ def real_validation(model: StereoModel, preset: Preset, steps: int) -> dict[str,
     model.train(was_training)
     model.cost_net.eval()
     return disparity_metrics(result.disparity, gt, np.isfinite(gt))
+
+
+def validation_folder(cfg: TrainConfig):
+    """The :class:`PairFolder` of ``cfg.validation_pairs``, or None (not configured, or its root is absent)."""
+    from ..data.pairs import PairFolder
+
+    spec = cfg.validation_pairs or {}
+    if not spec:
+        return None
+    root = Path(str(spec.get("root", "")))
+    if not root.is_dir():
+        print(f"warning: validation_pairs root {root} does not exist; no checkpoint is chosen on real pairs",
+              flush=True)
+        return None
+    return PairFolder(root, list(spec.get("names") or []) or None)
+
+
+def pairs_validation(model: StereoModel, preset: Preset, steps: int, folder) -> float:
+    """Geometric mean over domains of the headline errors on ``folder``'s pairs, each at its own range, through
+    the full pipeline with ``steps`` recurrent steps (0: the refinement skipped)."""
+    from ..eval.pairs import geometric_mean, headline_error
+    from ..pipeline import StereoPipeline
+
+    was_training = model.training
+    model.eval()
+    per_domain: dict[str, list[float]] = {}
+    for i in range(len(folder)):
+        sample = folder[i]
+        ranged = preset.with_max_disparity(int(sample.max_disparity)) if preset.any_range else preset
+        pipe = StereoPipeline(ranged, _ranged_model(model, ranged), device=str(next(model.parameters()).device))
+        pipe.set_steps(steps)
+        pipe.early_exit = None
+        pred = pipe(sample.left, sample.right, right_view=False).disparity
+        per_domain.setdefault(folder.domain(i), []).append(
+            headline_error(folder.domain(i), pred, sample.disparity, sample.valid))
+    model.train(was_training)
+    model.cost_net.eval()
+    return geometric_mean([float(np.mean(v)) for v in per_domain.values()])
+
+
+def _ranged_model(model: StereoModel, preset: Preset) -> StereoModel:
+    """``model``'s weights under ``preset`` (another range): a shallow copy sharing every parameter."""
+    import copy
+
+    ranged = copy.copy(model)
+    ranged.preset = preset
+    return ranged
 
 
 def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
@@ -264,6 +313,27 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
     if info.is_main:
         print(f"{cfg.name}: {len(train_set)} training pairs per rank x {info.world_size} rank(s), "
               f"volumes built in {time.perf_counter() - t_build:.0f} s", flush=True)
+    pairs = validation_folder(cfg) if info.is_main else None
+    best_path = out_dir / "best.json"
+    best = json.loads(best_path.read_text()) if best_path.is_file() else None
+    if pairs is not None and best is None:
+        base = pairs_validation(model, preset, 0, pairs)
+        print(f"{cfg.name}: validation pairs, the refinement skipped (--steps 0): {base:.3f}", flush=True)
+        best = {"pairs_geo": float("inf"), "pairs_geo_steps0": base, "iteration": None}
+
+    def validate_on_pairs(epoch_no: int) -> dict:
+        """Score the pairs; a new best is saved as best.pt (loadable) with best.json saying when."""
+        nonlocal best
+        geo = pairs_validation(model, preset, cfg.steps, pairs)
+        row = {"pairs_geo": geo, "pairs_geo_steps0": best["pairs_geo_steps0"]}
+        if geo < best["pairs_geo"]:
+            best = {**best, "pairs_geo": geo, "iteration": iteration, "epoch": epoch_no}
+            save_model(out_dir / "best.pt", model, preset, cfg, epoch_no, iteration)
+            best_path.write_text(json.dumps(best, indent=2))
+        print(f"{cfg.name} iteration {iteration}: validation pairs {geo:.3f} (best {best['pairs_geo']:.3f} at "
+              f"{best['iteration']}; --steps 0: {best['pairs_geo_steps0']:.3f})", flush=True)
+        return row
+
     rng = np.random.default_rng(cfg.seed * 31 + info.rank + 7 * start_epoch)
     steps = cfg.steps
     use_amp = cfg.amp and device.type == "cuda"
@@ -297,6 +367,10 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
                            "seconds": time.perf_counter() - t0})
                 if hasattr(bar, "set_postfix"):
                     bar.set_postfix(loss=f"{loss_v:.3f}")
+                if pairs is not None and cfg.val_every_iterations and iteration % cfg.val_every_iterations == 0:
+                    log.write({"iteration": iteration, "epoch": epoch + 1, "seconds": time.perf_counter() - t0,
+                               **validate_on_pairs(epoch + 1)})
+                    lrcr.train()
         sched.step()
         if info.is_main:
             row: dict = {"iteration": iteration, "epoch": epoch + 1, "lr": opt.param_groups[0]["lr"],
@@ -309,6 +383,8 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
                 if cfg.real_validation:
                     real = real_validation(model, preset, steps)
                     row.update(real_epe=real["epe"], real_bad2=real["bad2"])
+                if pairs is not None and not cfg.val_every_iterations:
+                    row.update(validate_on_pairs(epoch + 1))
                 print(f"{cfg.name} epoch {epoch + 1}: " + ", ".join(
                     f"{k} {v:.3f}" for k, v in row.items() if k.startswith(("val", "real"))), flush=True)
             assert log is not None
@@ -322,14 +398,19 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
     return out_dir / "last.pt"
 
 
-def save_checkpoints(out_dir: Path, model: StereoModel, preset: Preset, cfg: TrainConfig, opt, sched,
-                     epoch: int, iteration: int) -> None:
-    """``last.pt`` (a loadable model, cost network included) and ``resume.pt`` (optimiser and schedule too)."""
+def save_model(path: Path, model: StereoModel, preset: Preset, cfg: TrainConfig, epoch: int, iteration: int
+               ) -> None:
+    """A loadable checkpoint: the preset, the cost network and the LRCR weights, and how they were trained."""
     assert model.lrcr is not None
     meta = {"epoch": epoch, "iteration": iteration, "stage": cfg.stage, "steps": cfg.steps,
             "seed": cfg.seed, "train_config": cfg.to_dict()}
-    write_checkpoint(out_dir / "last.pt", preset.to_dict(), model.cost_net.state_dict(), model.lrcr.state_dict(),
-                     meta)
+    write_checkpoint(path, preset.to_dict(), model.cost_net.state_dict(), model.lrcr.state_dict(), meta)
+
+
+def save_checkpoints(out_dir: Path, model: StereoModel, preset: Preset, cfg: TrainConfig, opt, sched,
+                     epoch: int, iteration: int) -> None:
+    """``last.pt`` (a loadable model, cost network included) and ``resume.pt`` (optimiser and schedule too)."""
+    save_model(out_dir / "last.pt", model, preset, cfg, epoch, iteration)
     tmp = out_dir / "resume.pt.tmp"
     torch.save({"lrcr": model.lrcr.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                 "epoch": epoch, "iteration": iteration}, tmp)

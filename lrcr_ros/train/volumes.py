@@ -44,20 +44,33 @@ def jitter_vertically(image: np.ndarray, dy: float) -> np.ndarray:
     return cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
-def ground_truth_at(disp: np.ndarray, valid: np.ndarray, size: tuple[int, int], scale: float
+def ground_truth_at(disp: np.ndarray, valid: np.ndarray, size: tuple[int, int], scale: float, offset: float = 0.0
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Ground truth resized to the working (h, w): nearest neighbour (no blending across edges), times ``scale``."""
+    """Ground truth resized to the working (h, w): nearest neighbour (no blending across edges), values
+    ``d * scale - offset`` (``offset``: where a pooled level's centre sits, see :func:`lrcr_ground_truth`)."""
     h, w = size
-    if disp.shape == (h, w):
+    if disp.shape == (h, w) and scale == 1.0 and offset == 0.0:
         return disp.astype(np.float32), valid.astype(bool)
-    d = cv2.resize(disp.astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST) * scale
+    d = cv2.resize(disp.astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST) * scale - offset
     v = cv2.resize(valid.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
     return d, v
 
 
+def lrcr_ground_truth(disp: np.ndarray, valid: np.ndarray, work_size: tuple[int, int], scale: float, factor: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Ground truth in the LRCR's units: at the working resolution, or pooled by ``factor`` (coarse-to-fine
+    presets: size ``ceil(h / f) x ceil(w / f)``, level ``k`` centred on working disparity ``k f + (f - 1) / 2``,
+    the inverse of :func:`lrcr_ros.model.coarse.upsample_coarse_disparity`)."""
+    if factor == 1:
+        return ground_truth_at(disp, valid, work_size, scale)
+    size = (-(-work_size[0] // factor), -(-work_size[1] // factor))
+    return ground_truth_at(disp, valid, size, scale / factor, (factor - 1) / 2.0 / factor)
+
+
 def sample_images(model: StereoModel, sample: StereoSample, jitter: float, rng: np.random.Generator
                   ) -> tuple[np.ndarray, np.ndarray, tuple[Tensor, ...]]:
-    """One sample -> standardised working-resolution images and (gt_l, gt_r, valid_l, valid_r) tensors."""
+    """One sample -> standardised working-resolution images and (gt_l, gt_r, valid_l, valid_r) tensors at the
+    LRCR's resolution (pooled for coarse-to-fine presets)."""
     if sample.disparity is None or sample.disparity_right is None:
         raise ValueError(f"sample {sample.name!r} lacks left or right ground truth; LRCR training needs both")
     right = sample.right
@@ -68,9 +81,10 @@ def sample_images(model: StereoModel, sample: StereoSample, jitter: float, rng: 
     size = gl.shape
     valid_l = sample.valid if sample.valid is not None else np.ones(sample.shape, bool)
     valid_r = sample.valid_right if sample.valid_right is not None else np.ones(sample.shape, bool)
-    d_l, v_l = ground_truth_at(sample.disparity, valid_l, size, scale)
-    d_r, v_r = ground_truth_at(sample.disparity_right, valid_r, size, scale)
-    dmax = model.num_disparities - 1  # pixels outside the model's range are not labelled
+    f = model.pool_factor
+    d_l, v_l = lrcr_ground_truth(sample.disparity, valid_l, size, scale, f)
+    d_r, v_r = lrcr_ground_truth(sample.disparity_right, valid_r, size, scale, f)
+    dmax = -(-model.num_disparities // f) - 1  # pixels outside the model's range are not labelled
     v_l &= d_l <= dmax
     v_r &= d_r <= dmax
     as_t = lambda a: torch.from_numpy(np.ascontiguousarray(a))[None]  # noqa: E731
@@ -80,7 +94,8 @@ def sample_images(model: StereoModel, sample: StereoSample, jitter: float, rng: 
 @torch.no_grad()
 def volumes_of(model: StereoModel, samples: list[StereoSample], jitter: float, rng: np.random.Generator
                ) -> list[tuple[Tensor, ...]]:
-    """Samples of one size -> [(vol_l, vol_r, gt_l, gt_r, valid_l, valid_r)], the volumes as float16.
+    """Samples of one size -> [(vol_l, vol_r, gt_l, gt_r, valid_l, valid_r)], the volumes (as the LRCR sees
+    them: pooled for coarse-to-fine presets) as float16.
 
     The pairs go through the cost network and the aggregation as one batch (the aggregation's scanline loop
     then runs once for all of them).
@@ -89,7 +104,7 @@ def volumes_of(model: StereoModel, samples: list[StereoSample], jitter: float, r
     device = next(model.cost_net.parameters()).device
     tl = torch.from_numpy(np.stack([p[0] for p in prepared]))[:, None].to(device)
     tr = torch.from_numpy(np.stack([p[1] for p in prepared]))[:, None].to(device)
-    vol_l, vol_r = model.volumes(tl, tr)
+    vol_l, vol_r = model.lrcr_volumes(*model.volumes(tl, tr))
     return [(vol_l[i].half().cpu(), vol_r[i].half().cpu(), *prepared[i][2]) for i in range(len(samples))]
 
 

@@ -1,0 +1,78 @@
+"""The coarse-to-fine pieces: pooling a cost volume, placing pooled disparities back, the guided read-out, the
+compiled SGM."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from lrcr_ros.model.coarse import CoarseConfig, guided_disparity, pool_volume, upsample_coarse_disparity
+from lrcr_ros.model.disparity import winner_takes_all
+from lrcr_ros.model.sgm import SGMConfig, sgm_aggregate, sgm_aggregate_compiled, sgm_aggregate_torch
+from lrcr_ros.settings import InputError
+
+
+def _ramp_volume(true_d: float, dnum: int, h: int = 8, w: int = 12) -> torch.Tensor:
+    """Costs |d - true_d| at every pixel."""
+    d = torch.arange(dnum, dtype=torch.float32).view(1, -1, 1, 1)
+    return (d - true_d).abs().expand(1, dnum, h, w).contiguous()
+
+
+def test_pool_factor_brings_any_range_to_the_levels() -> None:
+    cfg = CoarseConfig(levels=32, min_pool=2)
+    assert [cfg.pool_factor(n) for n in (8, 32, 64, 65, 128, 129)] == [2, 2, 2, 4, 4, 8]
+    assert CoarseConfig(levels=32, min_pool=1).pool_factor(32) == 1
+    assert cfg.window(4) == 4 and CoarseConfig(radius=3).window(4) == 3
+    with pytest.raises(InputError, match="power of two"):
+        CoarseConfig.from_dict({"min_pool": 3})
+
+
+def test_pool_volume_takes_the_group_minimum_and_the_block_mean() -> None:
+    vol = torch.arange(4 * 2 * 4, dtype=torch.float32).view(1, 4, 2, 4)  # D=4, H=2, W=4
+    out = pool_volume(vol, 2, 3)
+    assert out.shape == (1, 3, 1, 2)
+    # level 0 = min over d in {0, 1} = the d = 0 slice; its 2x2 blocks: (0 + 1 + 4 + 5) / 4, (2 + 3 + 6 + 7) / 4
+    assert out[0, 0, 0].tolist() == [2.5, 4.5]
+    assert out[0, 1, 0].tolist() == [18.5, 20.5]  # the d = 2 slice (16..23)
+    # the padded level is each block's worst cost: the d = 3 slice's block means (24..31)
+    assert out[0, 2, 0].tolist() == [26.5, 28.5]
+    with pytest.raises(ValueError, match="more than"):
+        pool_volume(vol, 1, 3)
+
+
+def test_pool_volume_keeps_the_minimum_at_the_pooled_level_of_the_true_disparity() -> None:
+    for true_d in (0.0, 5.0, 17.0, 30.0):
+        coarse = pool_volume(_ramp_volume(true_d, 32), 4, 16)
+        assert int(winner_takes_all(coarse)[0, 0, 0, 0]) == int(true_d // 4)
+
+
+def test_upsampled_coarse_disparity_lands_on_the_fine_level_centres() -> None:
+    coarse = torch.full((1, 1, 3, 5), 2.0)
+    up = upsample_coarse_disparity(coarse, 4, (12, 20))
+    assert up.shape == (1, 1, 12, 20)
+    assert torch.allclose(up, torch.full_like(up, 2 * 4 + 1.5))  # level 2 pooled fine levels 8..11
+    assert upsample_coarse_disparity(coarse, 1, (3, 5)) is coarse
+    cropped = upsample_coarse_disparity(torch.zeros(1, 1, 3, 5), 2, (5, 9))  # odd sizes: ceil on the way down
+    assert cropped.shape == (1, 1, 5, 9)
+
+
+def test_guided_disparity_finds_the_true_minimum_near_the_guide_and_only_there() -> None:
+    vol = _ramp_volume(13.3, 40)
+    vol[:, 30] = -5.0  # a stronger but distant minimum: outside the window it must not win
+    guide = torch.full((1, 1, 8, 12), 12.0)
+    out = guided_disparity(vol, guide, radius=3)
+    assert torch.allclose(out, torch.full_like(out, 13.3), atol=0.21)  # parabola on |d - 13.3| is close
+    assert torch.equal(guided_disparity(vol, guide, 3, subpixel=False), torch.full_like(out, 13.0))
+    far = guided_disparity(vol, torch.full((1, 1, 8, 12), 29.0), radius=2, subpixel=False)
+    assert torch.equal(far, torch.full_like(far, 30.0))
+    edge = guided_disparity(vol, torch.full((1, 1, 8, 12), 39.6), radius=2, subpixel=False)
+    assert float(edge.max()) <= 39  # windows clipped at the last level
+
+
+def test_compiled_sgm_equals_the_torch_recurrence() -> None:
+    torch.manual_seed(0)
+    cost = torch.rand(2, 9, 7, 11)
+    guide = torch.randn(2, 1, 7, 11)
+    for cfg in (SGMConfig(enabled=True, p1=0.2, p2=1.0, gradient_scale=0.5), SGMConfig(enabled=True, p1=0.1, p2=2.0)):
+        ref = sgm_aggregate_torch(cost, cfg, guide)
+        assert torch.allclose(sgm_aggregate_compiled(cost, cfg, guide), ref, atol=1e-5)
+        assert torch.allclose(sgm_aggregate(cost, cfg, guide), ref, atol=1e-5)
