@@ -212,7 +212,7 @@ class StereoPipeline:
             timings["aggregation"] = _ms(t)
         work_guides = (unit_range(tl[0, 0].cpu().numpy()), unit_range(tr[0, 0].cpu().numpy()))
         raw_steps, steps_run = self._disparity_steps(vol_l, vol_r, self.steps if steps is None else int(steps),
-                                                     keep_steps, work_guides, right_view, timings)
+                                                     keep_steps, work_guides, right_view, timings, feats)
         t = time.perf_counter()
         kept = [StepResult(*self._finish(s, size, guides, True)) for s in raw_steps] if keep_steps else []
         if kept:
@@ -226,11 +226,12 @@ class StereoPipeline:
                             steps_run, timings, self.name)
 
     def _disparity_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int, every_step: bool,
-                         guides: tuple[np.ndarray, np.ndarray], right_view: bool, timings: dict[str, float]
-                         ) -> tuple[list[tuple[Tensor, ...]], int]:
+                         guides: tuple[np.ndarray, np.ndarray], right_view: bool, timings: dict[str, float],
+                         features: Tensor | None = None) -> tuple[list[tuple[Tensor, ...]], int]:
         """(disp_l, disp_r, att_l, att_r) at the working resolution, read out as configured, for every step or
         only the last one; and the number of steps run. ``guides``: both views in [0, 1] at that resolution.
-        ``steps`` 0 reads out the LRCR's input volume instead of refining it (same read-out and filling)."""
+        ``steps`` 0 reads out the LRCR's input volume instead of refining it (same read-out and filling).
+        ``features``: both views' cost-network features, the LRCR's image context where it takes one."""
         pp = self.postprocess
         t = time.perf_counter()
         if self.model.lrcr is None or (steps == 0 and self.model.coarse is None):
@@ -251,8 +252,9 @@ class StereoPipeline:
             coarse_steps = [(d_l, d_r, consistency_error(d_l, i_l), consistency_error(d_r, i_r), None, None)]
             steps_run = 0
         else:
+            context = self.model.lrcr_context(features) if features is not None else (None, None)
             out = self.model.refine(c_l, c_r, steps=steps, early_exit=self.early_exit, keep_costs=every_step,
-                                    step_times=timings)
+                                    step_times=timings, context=context)
             coarse_steps = [(out.disp_left[k], out.disp_right[k], out.attention_left[k], out.attention_right[k],
                              out.costs_left[k if every_step else -1], out.costs_right[k if every_step else -1])
                             for k in (range(out.steps_run) if every_step else [out.steps_run - 1])]

@@ -123,14 +123,44 @@ class Preset:
 
 
 def load_preset_file(path: Path) -> Preset:
+    """A preset YAML file; ``extends: NAME`` (a preset name or a .yaml path relative to this file) starts from
+    that preset: a mapping value (``lrcr``, ``postprocess``, ...) is merged key by key into the base's, any
+    other value replaces it, and ``null`` resets a key to its default."""
+    data = _preset_data(path, [])
+    data.setdefault("name", path.stem)
+    return Preset.from_dict(data, source=str(path))
+
+
+def _preset_data(path: Path, chain: list[Path]) -> dict[str, Any]:
+    """The mapping of a preset file with its ``extends`` chain resolved (a cycle is an error)."""
+    if path.resolve() in chain:
+        raise InputError(f"preset file {path} extends itself (through {' -> '.join(str(c) for c in chain)})")
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise InputError(f"preset file {path} is not valid YAML: {exc}") from None
     if not isinstance(data, dict):
         raise InputError(f"preset file {path} must hold a mapping")
-    data.setdefault("name", path.stem)
-    return Preset.from_dict(data, source=str(path))
+    base_name = data.pop("extends", None)
+    if base_name is None:
+        return data
+    base_path = Path(str(base_name))
+    if base_path.suffix not in (".yaml", ".yml"):
+        base_path = config_dir() / "presets" / f"{base_name}.yaml"
+    elif not base_path.is_absolute():
+        base_path = path.parent / base_path
+    if not base_path.is_file():
+        raise InputError(f"preset file {path} extends {base_name!r}, which is not a preset ({', '.join(preset_names())})")
+    merged = _preset_data(base_path, [*chain, path.resolve()])
+    merged.pop("name", None)
+    for key, value in data.items():
+        if value is None:
+            merged.pop(key, None)
+        elif isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = {**merged[key], **value}
+        else:
+            merged[key] = value
+    return merged
 
 
 def resolve_weights_path(weights: str, relative_to: Path | None = None) -> Path:

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Reproduce the shipped weights (lrcr_ros/weights/): stage 1 once, then stage 2 of the default (full LRCR) and
+# Reproduce the full-resolution LRCR lrcr_full (the default before the coarse-to-fine one) and its Table 1 ablations
+# (lrcr_ros/weights/): stage 1 once, then stage 2 of lrcr_full (full LRCR) and
 # of each ablation with the same budget. Each run's checkpoint, config, log and curves are copied beside the
 # weights. Runs resume from runs/default/*/resume.pt if interrupted. STAGE2_ONLY=1 keeps stage 1 as shipped
 # (copied from lrcr_ros/weights/stage1.pt) and retrains the four stage-2 runs from it.
@@ -23,7 +24,7 @@ fi
 for cfg in default_stage2 wo_comp_stage2 wo_atten_stage2 nonrecurrent_stage2; do
   $PY -m lrcr_ros train --config config/train/$cfg.yaml --no-progress
 done
-ship runs/default/stage2_full default
+ship runs/default/stage2_full lrcr_full
 ship runs/default/stage2_wo_comp lrcr_wo_comp
 ship runs/default/stage2_wo_atten lrcr_wo_atten
 ship runs/default/stage2_nonrecurrent lrcr_nonrecurrent

@@ -6,29 +6,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
-from lrcr_ros.data.formats import write_pfm
 from lrcr_ros.data.pairs import PairFolder, guess_domain, pair_range
-from lrcr_ros.data.synthetic import SyntheticConfig, generate_pair
 from lrcr_ros.errors import InputError
 from lrcr_ros.eval.pairs import geometric_mean, headline_error
-
-
-def _write_pair(folder: Path, seed: int, pfm: bool = False, max_disparity: int = 24) -> np.ndarray:
-    s = generate_pair(seed, SyntheticConfig(height=48, width=96, max_disparity=max_disparity))
-    folder.mkdir(parents=True)
-    cv2.imwrite(str(folder / "left.png"), s.left[:, :, ::-1])
-    cv2.imwrite(str(folder / "right.png"), s.right[:, :, ::-1])
-    gt = np.where(s.valid, s.disparity, np.nan).astype(np.float32)
-    gt[:3] = np.nan  # unknown rows, as real ground truth has
-    if pfm:
-        write_pfm(folder / "disp_left.pfm", np.where(np.isfinite(gt), gt, np.inf).astype(np.float32))
-    else:
-        np.save(folder / "disp_left.npy", gt)
-    return gt
+from pairs_fixture import write_pair as _write_pair
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,7 @@ def test_evaluate_synthetic_table_steps_and_summary(tmp_path: Path):
         {"preset": "fast", "size": "640x480", "median_ms": 900.0, "peak_mb": 90.0, "sgbm_ms": 40.0}]}))
     out = tmp_path / "ev"
     cmd = [sys.executable, "-m", "lrcr_ros", "evaluate", "--dataset", "synthetic", "--frames", "2",
-           "--synthetic-size", "64x128", "--rows", "mccnn_wta", "lrcr_full", "--steps", "3", "--threads", "1",
+           "--synthetic-size", "64x160", "--rows", "mccnn_wta", "lrcr_full", "--steps", "3", "--threads", "1",
            "--benchmark", str(bench), "--output", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -32,8 +32,8 @@ def test_evaluate_synthetic_table_steps_and_summary(tmp_path: Path):
     # the recurrent row at every step, and at t = 0: the refinement skipped
     assert [s for m, s in labels if m == "lrcr_full"] == [0, 1, 2, 3]
     # the WTA row equals the pipeline + metrics on the same held-out frames
-    frames = load_frames("synthetic", None, 2, "64x128")
-    assert frames[0].name == load_frames("synthetic", None, 1, "64x128")[0].name
+    frames = load_frames("synthetic", None, 2, "64x160")
+    assert frames[0].name == load_frames("synthetic", None, 1, "64x160")[0].name
     pipe = StereoPipeline.from_model("mccnn_wta")
     direct = pooled_metrics([(pipe(f.left, f.right).disparity, f.disparity, f.valid) for f in frames])
     row = next(r for r in table["rows"] if r["model"] == "mccnn_wta")

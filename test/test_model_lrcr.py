@@ -290,3 +290,36 @@ def test_comparative_branch_can_start_as_a_left_right_check() -> None:
         assert float(err[2, 0]) < 0.02 and 0.6 < float(err[2, 1]) < 0.65 and float(err[2, 3]) > 0.99
     with pytest.raises(ValueError, match="comparative_init"):
         ComparativeBranch(16, init="zeros")
+
+
+@pytest.mark.parametrize("context_channels", [0, 3])
+def test_first_layer_gates_computed_once_equal_the_convolution_of_the_whole_input(context_channels: int) -> None:
+    """The cost volume's (and context's) part of the first layer is computed once per frame; each step adds the
+    error map's part: the same gates as convolving concat(cost, error, context) every step."""
+    from lrcr_ros.model.lrcr import ViewNetwork
+
+    torch.manual_seed(0)
+    cfg = LRCRConfig(num_disparities=6, hidden=[4, 4], head_channels=8, context_channels=context_channels)
+    net = ViewNetwork(cfg)
+    cost, error = torch.randn(2, 6, 5, 7), torch.rand(2, 1, 5, 7)
+    context = torch.randn(2, context_channels, 5, 7) if context_channels else None
+    whole, _ = net(cost, error, None, context=context)
+    split, _ = net(cost, error, None, cost_gates=net.cost_gates(cost, context))
+    assert torch.allclose(whole, split, atol=1e-5)
+
+
+def test_an_lrcr_with_context_channels_needs_its_context() -> None:
+    cfg = LRCRConfig(num_disparities=6, hidden=[4, 4], head_channels=8, context_channels=2, steps=2)
+    model = LRCR(cfg).eval()
+    vol = torch.rand(1, 6, 5, 7)
+    with pytest.raises(ValueError, match="context_left must be"):
+        model(vol, vol)
+    ctx = torch.randn(1, 2, 5, 7)
+    out = model(vol, vol, context_left=ctx, context_right=ctx)
+    assert out.steps_run == 2
+    # the context reaches the result: another context, another cost tensor after training-like perturbation
+    with torch.no_grad():
+        model.views[0].head[-1].weight.normal_()
+    a = model(vol, vol, context_left=ctx, context_right=ctx).cost_left
+    b = model(vol, vol, context_left=-ctx, context_right=-ctx).cost_left
+    assert not torch.allclose(a, b)

@@ -198,6 +198,8 @@ def test_param_specs_check_ranges_and_choices():
     pp = PostProcessConfig(median=False, lr_check=True, lr_threshold=2.0).to_dict()
     live = {s.name: s for s in live_params(4, pp)}
     assert live["steps"].default == 4 and live["steps"].live
+    assert live["steps"].check(0) is None and live["steps"].check(-1) is not None  # 0: the refinement skipped
+    assert specs["max_disparity"].check(256) is None and specs["max_disparity"].check(300) is not None
     assert live["postprocess.median"].default is False
     assert live["postprocess.lr_check"].default is True and live["postprocess.lr_threshold"].default == 2.0
     assert live["postprocess.lr_threshold"].check(0.0) is not None

@@ -35,7 +35,7 @@ def test_each_checkpoint_has_its_config_and_training_log(path: Path):
 
 def test_every_preset_with_weights_loads_and_runs():
     rng = np.random.default_rng(3)
-    left = rng.integers(0, 255, (48, 96, 3), dtype=np.uint8)
+    left = rng.integers(0, 255, (48, 192, 3), dtype=np.uint8)  # wider than every preset's range
     right = np.roll(left, -4, axis=1)
     for name in preset_names():
         preset = resolve_model(name)
@@ -44,22 +44,21 @@ def test_every_preset_with_weights_loads_and_runs():
         pipe = StereoPipeline.from_model(name)
         assert pipe.is_learned
         res = pipe(left, right)
-        assert res.disparity.shape == (48, 96) and np.isfinite(res.disparity).all()
+        assert res.disparity.shape == (48, 192) and np.isfinite(res.disparity).all()
         assert 0.0 <= res.attention.min() and res.attention.max() <= 1.0
 
 
-def test_default_is_at_least_as_good_as_its_input_on_held_out_synthetic_pairs():
-    """A regression guard: the trained LRCR must not be worse than WTA on the volume it refines."""
-    if not StereoPipeline.from_model("default").is_learned:
-        pytest.skip("default is not a learned preset")
-    cfg = SyntheticConfig(height=96, width=160, max_disparity=64)
+def test_default_refinement_is_no_worse_than_skipping_it_on_held_out_synthetic_pairs():
+    """A regression guard: the trained refinement must not be worse than ``--steps 0`` (the same pipeline with
+    the refinement skipped) on held-out synthetic pairs."""
+    cfg = SyntheticConfig(height=96, width=192, max_disparity=64)
     frames = [generate_pair(SYNTHETIC_TEST_SEED + i, cfg) for i in range(3)]
     scores = {}
-    for name in ("default", "mccnn_sgm"):
-        pipe = StereoPipeline.from_model(name)
+    for steps in (0, None):
+        pipe = StereoPipeline.from_model("default", max_disparity=64, steps=steps)
         preds = [pipe(f.left, f.right).disparity for f in frames]
-        scores[name] = np.mean([disparity_metrics(p, f.disparity, f.valid)["bad2"] for p, f in zip(preds, frames)])
-    assert scores["default"] <= scores["mccnn_sgm"] + 1.0, scores
+        scores[steps] = np.mean([disparity_metrics(p, f.disparity, f.valid)["bad2"] for p, f in zip(preds, frames)])
+    assert scores[None] <= scores[0] + 0.5, scores
 
 
 def shipped_and_committed_config(path: Path) -> tuple[dict, Path]:

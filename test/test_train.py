@@ -273,3 +273,52 @@ def test_every_committed_training_config_loads(path: Path):
     if cfg.stage != "cost_net":
         lrcr = lrcr_config(training_preset(cfg))
         assert lrcr.steps == cfg.steps and (cfg.variant is None or lrcr.variant == cfg.variant)
+
+
+def test_coarse_lrcr_trains_on_pooled_volumes_and_real_pairs_choose_the_checkpoint(tmp_path: Path):
+    """A coarse-to-fine preset trains on volumes pooled to its levels (ground truth at that resolution, in pooled
+    levels), and validation pairs keep the best checkpoint as best.pt with best.json saying when."""
+    import json
+
+    from pairs_fixture import write_pair as _write_pair
+
+    torch.set_num_threads(1)
+    pairs = tmp_path / "pairs"
+    for k, name in enumerate(("mb_a", "kitti_b")):
+        _write_pair(pairs / name, 10 + k, max_disparity=32)
+    coarse = {**TINY_PRESET, "name": "tiny_coarse", "max_disparity": 64, "coarse_lrcr": {"levels": 8, "min_pool": 2}}
+    cfg = load_train_config(write_config(
+        tmp_path / "c.yaml", preset=coarse, name="tc", output=str(tmp_path / "runc"), epochs=2,
+        val_every_iterations=2, validation_pairs={"root": str(pairs), "names": ["mb_a", "kitti_b"]},
+        data={"train_samples": 4, "val_samples": 2, "height": 64, "width": 128, "seed": 5,
+              "synthetic": {"max_disparity": 64}}))
+    from lrcr_ros.model.stereo_model import StereoModel
+    from lrcr_ros.train.lrcr_trainer import training_preset, volume_set
+
+    preset = training_preset(cfg)
+    model = StereoModel(preset)
+    assert model.pool_factor == 4  # 64 px at half resolution: 32 levels, pooled by 4 to the LRCR's 8
+    data = volume_set(model, cfg, preset, 2, 5, 0, 0.0, 0, False)
+    vol_l, _, gt_l, _, valid_l, _ = data.items[0]
+    assert vol_l.shape == (8, 8, 16) and gt_l.shape == (1, 8, 16)  # 64x128 -> 32x64 -> pooled by 4
+    assert float(gt_l[valid_l].max()) <= 7 and float(gt_l[valid_l].min()) >= -0.5
+
+    last = train_lrcr(cfg, progress=False)
+    best = json.loads((tmp_path / "runc" / "best.json").read_text())
+    assert best["iteration"] is not None and best["pairs_geo"] > 0 and best["pairs_geo_steps0"] > 0
+    assert (tmp_path / "runc" / "best.pt").is_file()
+    rows = list(csv.DictReader((tmp_path / "runc" / "log.csv").open()))
+    assert sum(1 for r in rows if r["pairs_geo"]) == 2  # 4 pairs / batch 2 x 2 epochs = 4 iterations, every 2nd
+    pipe = StereoPipeline.from_model(str(last), max_disparity=48)  # any range with the same weights
+    rng = np.random.default_rng(1)
+    left = rng.integers(0, 255, (64, 128, 3), dtype=np.uint8)
+    assert pipe(left, np.roll(left, -5, axis=1)).disparity.shape == (64, 128)
+
+
+def test_validation_pairs_that_are_absent_are_skipped_with_a_warning(tmp_path: Path, capsys):
+    from lrcr_ros.train.lrcr_trainer import validation_folder
+
+    cfg = load_train_config(write_config(tmp_path / "a.yaml", validation_pairs={"root": str(tmp_path / "none")}))
+    assert validation_folder(cfg) is None
+    assert "does not exist" in capsys.readouterr().out
+    assert validation_folder(load_train_config(write_config(tmp_path / "b.yaml"))) is None

@@ -1,18 +1,6 @@
 # The shipped default: the coarse-to-fine LRCR of lrcr_coarse.yaml with the weights of scripts/train_coarse.sh.
-# Any max_disparity from 16 to 256 with the same weights; about 1.3 s per 640x480 pair at range 128 here (README).
+# Any max_disparity from 16 to 256 with the same weights (README: accuracy on real pairs, latency).
+extends: lrcr_coarse
 name: default
 description: "default: coarse-to-fine LRCR (T = 5) over half-resolution MC-CNN + SGM costs, any range 16..256; trained on synthetic data"
-cost_network: {kind: mccnn_fast, weights: pretrained}
-cost_head: fast
-max_disparity: 128
-scale: 0.5
-method: lrcr
-aggregation: {enabled: true, p1: 0.4, p2: 4.0, gradient_scale: 0.5}
-coarse_lrcr: {levels: 32, min_pool: 2}
-lrcr: {hidden: [16, 16, 16, 16], head_channels: 64, steps: 5, variant: full, residual: true, share_views: true,
-       regression: local, train_regression: local, local_radius: 2, normalize_input: true,
-       comparative_channels: 16, accumulate: true, attention_gate: true, comparative_init: consistency}
 weights: coarse.pt
-pad_borders: true
-postprocess: {subpixel: true, lr_check: true, lr_threshold: 1.0, lr_fill: weighted_median,
-              median: true, bilateral: false, weighted_median: false}

@@ -1,17 +1,6 @@
-# Table 1 ablation: the non-recurrent model (stage 1, trained on for the stage-2 budget). See lrcr_cpu.yaml.
+# Table 1 ablation of lrcr_full: one step (T = 1), trained with the same budget.
+extends: lrcr_cpu
 name: lrcr_nonrecurrent
 description: "ablation: non-recurrent LRCR (T = 1), trained with the same budget"
-cost_network: {kind: mccnn_fast, weights: pretrained}
-cost_head: fast
-max_disparity: 64
-scale: 1.0
-method: lrcr
-cross_aggregation: {enabled: true, intensity: 0.2, distance: 9, iterations: 2}
-aggregation: {enabled: true, p1: 0.2, p2: 1.0, gradient_scale: 0.5}
-lrcr: {hidden: [16, 16, 16, 16], head_channels: 64, steps: 1, variant: nonrecurrent, residual: true, share_views: true,
-       regression: local, local_radius: 2, normalize_input: true, comparative_channels: 16,
-       accumulate: true}
+lrcr: {steps: 1, variant: nonrecurrent, accumulate: true}
 weights: lrcr_nonrecurrent.pt
-pad_borders: true
-postprocess: {subpixel: true, lr_check: true, lr_threshold: 0.5, lr_fill: weighted_median,
-              median: false, bilateral: false, weighted_median: true}

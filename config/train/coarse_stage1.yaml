@@ -5,7 +5,7 @@ preset: lrcr_coarse
 name: coarse_stage1
 output: runs/coarse/stage1
 steps: 1
-epochs: 3
+epochs: 4
 batch_size: 4
 optimizer: adam
 peak_loss_weight: 1.0
@@ -15,4 +15,4 @@ seed: 0
 threads: 1
 real_validation: false
 # 256x512 pairs: the LRCR sees them pooled to 64x128 (half resolution, then by 2), disparities up to 128 px
-data: {train_samples: 384, val_samples: 16, height: 256, width: 512, seed: 301, synthetic: {photo_texture_fraction: 1.0}}
+data: {train_samples: 256, val_samples: 16, height: 256, width: 512, seed: 301, synthetic: {photo_texture_fraction: 1.0}}

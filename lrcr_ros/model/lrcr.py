@@ -56,6 +56,10 @@ class LRCRConfig(Settings):
     early_exit: float | None = None
     cost_scale_init: float = 10.0
     normalize_input: bool = False  # subtract each pixel's minimum cost, so the input is relative costs >= 0
+    # channels of per-pixel image context (the cost network's features of each view, at the LRCR's resolution)
+    # fed to the first ConvLSTM layer beside the cost volume and the error map: where the volume alone is
+    # ambiguous the refinement can see which pixels look alike (0: the paper's input, volume and error map only)
+    context_channels: int = 0
 
     def __post_init__(self) -> None:
         d = self.num_disparities
@@ -76,6 +80,8 @@ class LRCRConfig(Settings):
             raise ValueError("attention_gate needs accumulate: true (it gates each step's update)")
         if self.steps < 1:
             raise ValueError(f"steps must be at least 1, got {self.steps}")
+        if self.context_channels < 0:
+            raise ValueError(f"context_channels must be >= 0, got {self.context_channels}")
 
     @property
     def has_error_maps(self) -> bool:
@@ -116,7 +122,7 @@ class ViewNetwork(nn.Module):
         super().__init__()
         d = cfg.num_disparities
         assert cfg.hidden is not None and cfg.head_channels is not None
-        self.lstm = StackedConvLSTM(d + 1, cfg.hidden, cfg.kernel_size)
+        self.lstm = StackedConvLSTM(d + 1 + cfg.context_channels, cfg.hidden, cfg.kernel_size)
         hc = cfg.head_channels
         self.head = nn.Sequential(
             nn.Conv2d(self.lstm.out_channels, hc, 1), nn.ReLU(),
@@ -130,22 +136,30 @@ class ViewNetwork(nn.Module):
             nn.init.zeros_(self.head[-1].weight)
             nn.init.zeros_(self.head[-1].bias)
 
-    def cost_gates(self, cost: Tensor) -> Tensor:
-        """The first ConvLSTM layer's input convolution of the cost volume alone (with its bias): the volume is
-        the same at every step, so this part of ``conv_x(concat(cost, error))`` is computed once per frame."""
+    def cost_gates(self, cost: Tensor, context: Tensor | None = None) -> Tensor:
+        """The first ConvLSTM layer's input convolution of what stays fixed over the steps (the cost volume and
+        the context, with the bias), computed once per frame: only the error map's part changes per step.
+        Input channel order: cost volume, error map, context."""
         conv = self.lstm.layers[0].conv_x
-        return F.conv2d(cost, conv.weight[:, : cost.shape[1]], conv.bias, padding=conv.padding)
+        d = cost.shape[1]
+        if context is None:
+            return F.conv2d(cost, conv.weight[:, :d], conv.bias, padding=conv.padding)
+        weight = torch.cat([conv.weight[:, :d], conv.weight[:, d + 1:]], 1)
+        return F.conv2d(torch.cat([cost, context], 1), weight, conv.bias, padding=conv.padding)
 
     def forward(self, cost: Tensor, error: Tensor, state: list[State] | None,
-                previous: Tensor | None = None, cost_gates: Tensor | None = None) -> tuple[Tensor, list[State]]:
+                previous: Tensor | None = None, cost_gates: Tensor | None = None,
+                context: Tensor | None = None) -> tuple[Tensor, list[State]]:
         """The refined cost tensor; a residual head adds ``previous`` (the last step's) or the scaled input;
         with ``attention_gate`` the update to ``previous`` is weighted by ``error`` per pixel. ``cost_gates``:
-        :meth:`cost_gates` of ``cost``, computed once for all steps (the same result as without it)."""
+        :meth:`cost_gates` of ``cost`` (and ``context``), computed once for all steps (the same result)."""
         if cost_gates is None:
-            h, state = self.lstm(torch.cat([cost, error], dim=1), state)
+            parts = [cost, error] + ([context] if context is not None else [])
+            h, state = self.lstm(torch.cat(parts, dim=1), state)
         else:
             conv = self.lstm.layers[0].conv_x
-            gates = cost_gates + F.conv2d(error, conv.weight[:, cost.shape[1]:], padding=conv.padding)
+            d = cost.shape[1]
+            gates = cost_gates + F.conv2d(error, conv.weight[:, d: d + 1], padding=conv.padding)
             h, state = self.lstm(None, state, first_gates=gates)
         out = self.head(h)
         if self.attention_gate and previous is not None:
@@ -169,12 +183,15 @@ class LRCR(nn.Module):
             if cfg.variant == "full" else [])
 
     # -- helpers for the two layouts (shared weights on flipped right views, or two networks) -----------------
-    def _view_inputs(self, cost_l: Tensor, cost_r: Tensor) -> list[tuple[Tensor, Tensor]]:
-        """Per view network: (its cost volume, that volume's first-layer gates), fixed over the steps."""
+    def _view_inputs(self, cost_l: Tensor, cost_r: Tensor, ctx_l: Tensor | None, ctx_r: Tensor | None
+                     ) -> list[tuple[Tensor, Tensor]]:
+        """Per view network: (its cost volume, the first-layer gates of that volume and its context), fixed
+        over the steps."""
         if self.cfg.share_views:
             cost = torch.cat([cost_l, cost_r.flip(-1)], 0)
-            return [(cost, self.views[0].cost_gates(cost))]
-        return [(cost_l, self.views[0].cost_gates(cost_l)), (cost_r, self.views[1].cost_gates(cost_r))]
+            ctx = None if ctx_l is None or ctx_r is None else torch.cat([ctx_l, ctx_r.flip(-1)], 0)
+            return [(cost, self.views[0].cost_gates(cost, ctx))]
+        return [(cost_l, self.views[0].cost_gates(cost_l, ctx_l)), (cost_r, self.views[1].cost_gates(cost_r, ctx_r))]
 
     def _run_views(self, inputs: list[tuple[Tensor, Tensor]], err_l: Tensor, err_r: Tensor, states,
                    previous: tuple[Tensor, Tensor] | None = None):
@@ -215,13 +232,15 @@ class LRCR(nn.Module):
 
     def forward(self, cost_left: Tensor, cost_right: Tensor, steps: int | None = None,
                 early_exit: float | None = None, keep_costs: bool = True,
-                step_times: dict[str, float] | None = None) -> LRCROutput:
+                step_times: dict[str, float] | None = None, context_left: Tensor | None = None,
+                context_right: Tensor | None = None) -> LRCROutput:
         """Run ``steps`` (default: the config's; 1 for the non-recurrent variant) refinement steps.
 
         ``early_exit`` (default: the config's) stops after a step whose attention maps of both views have a mean
         below the threshold. Returns every step's disparities and attention maps for both views, and every
         step's cost tensors, or with ``keep_costs`` False only the last step's (memory: D x H x W a view).
-        ``step_times`` receives each step's milliseconds (``lrcr_step_1`` ...).
+        ``step_times`` receives each step's milliseconds (``lrcr_step_1`` ...). ``context_left`` / ``_right``:
+        (B, context_channels, H, W) image context of each view, required when the config has context channels.
         """
         cfg = self.cfg
         steps = 1 if cfg.variant == "nonrecurrent" else (steps or cfg.steps)
@@ -229,6 +248,14 @@ class LRCR(nn.Module):
         if cost_left.shape != cost_right.shape or cost_left.shape[1] != cfg.num_disparities:
             raise ValueError(f"cost volumes must both be (B, {cfg.num_disparities}, H, W); got "
                              f"{tuple(cost_left.shape)} and {tuple(cost_right.shape)}")
+        if cfg.context_channels:
+            for name, ctx in (("context_left", context_left), ("context_right", context_right)):
+                if ctx is None or ctx.shape[1] != cfg.context_channels or ctx.shape[-2:] != cost_left.shape[-2:]:
+                    got = "none" if ctx is None else tuple(ctx.shape)
+                    raise ValueError(f"{name} must be (B, {cfg.context_channels}, "
+                                     f"{cost_left.shape[-2]}, {cost_left.shape[-1]}); got {got}")
+        else:
+            context_left = context_right = None
         if cfg.normalize_input:
             cost_left = cost_left - cost_left.min(dim=1, keepdim=True).values
             cost_right = cost_right - cost_right.min(dim=1, keepdim=True).values
@@ -239,7 +266,7 @@ class LRCR(nn.Module):
         out = LRCROutput()
         previous = None
         t = time.perf_counter()
-        inputs = self._view_inputs(cost_left, cost_right)
+        inputs = self._view_inputs(cost_left, cost_right, context_left, context_right)
         for step in range(steps):
             c_l, c_r, states = self._run_views(inputs, err_l, err_r, states, previous)
             if cfg.accumulate:

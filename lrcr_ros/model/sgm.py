@@ -111,73 +111,69 @@ def _sgm_kernel():
     """Compile the four-path kernel once per process (numba caches the machine code on disk)."""
     global _KERNEL
     if _KERNEL is None:
-        _KERNEL = numba.njit(parallel=True, fastmath=True, cache=True)(_sgm_four_paths)
+        jit = numba.njit(fastmath=True, cache=True)
+        step = jit(_path_step)
+        _KERNEL = numba.njit(parallel=True, fastmath=True, cache=True)(_make_four_paths(step))
     return _KERNEL
 
 
-def _sgm_four_paths(cost, pen_x, pen_y, p1):  # pragma: no cover - runs compiled
-    """(N, H, W, D) cost, (N, H, W) penalties -> mean over the 4 paths, (N, H, W, D) float32."""
-    n_img, h, w, dnum = cost.shape
-    total = np.zeros((n_img, h, w, dnum), np.float32)
-    for job in numba.prange(n_img * h):  # rows: left to right, then right to left
-        n, y = job // h, job % h
-        prev = np.empty(dnum, np.float32)
-        cur = np.empty(dnum, np.float32)
-        for direction in range(2):
-            x0 = 0 if direction == 0 else w - 1
-            step = 1 if direction == 0 else -1
-            pmin = np.float32(np.inf)
-            for d in range(dnum):
-                prev[d] = cost[n, y, x0, d]
-                total[n, y, x0, d] += prev[d]
-                pmin = min(pmin, prev[d])
-            x = x0 + step
-            for _ in range(w - 1):
-                p2 = pen_x[n, y, x] if direction == 0 else pen_x[n, y, x - step]
-                new_min = np.float32(np.inf)
-                for d in range(dnum):
-                    v = min(prev[d], pmin + p2)
-                    if d > 0:
-                        v = min(v, prev[d - 1] + p1)
-                    if d < dnum - 1:
-                        v = min(v, prev[d + 1] + p1)
-                    nv = cost[n, y, x, d] + v - pmin
-                    cur[d] = nv
-                    total[n, y, x, d] += nv
-                    new_min = min(new_min, nv)
-                prev, cur = cur, prev
-                pmin = new_min
-                x += step
-    for job in numba.prange(n_img * w):  # columns: top to bottom, then bottom to top
-        n, x = job // w, job % w
-        prev = np.empty(dnum, np.float32)
-        cur = np.empty(dnum, np.float32)
-        for direction in range(2):
-            y0 = 0 if direction == 0 else h - 1
-            step = 1 if direction == 0 else -1
-            pmin = np.float32(np.inf)
-            for d in range(dnum):
-                prev[d] = cost[n, y0, x, d]
-                total[n, y0, x, d] += prev[d]
-                pmin = min(pmin, prev[d])
-            y = y0 + step
-            for _ in range(h - 1):
-                p2 = pen_y[n, y, x] if direction == 0 else pen_y[n, y - step, x]
-                new_min = np.float32(np.inf)
-                for d in range(dnum):
-                    v = min(prev[d], pmin + p2)
-                    if d > 0:
-                        v = min(v, prev[d - 1] + p1)
-                    if d < dnum - 1:
-                        v = min(v, prev[d + 1] + p1)
-                    nv = cost[n, y, x, d] + v - pmin
-                    cur[d] = nv
-                    total[n, y, x, d] += nv
-                    new_min = min(new_min, nv)
-                prev, cur = cur, prev
-                pmin = new_min
-                y += step
-    return total * np.float32(0.25)
+def _path_step(prev, cur, cost, total, p1, p2, pmin):  # pragma: no cover - runs compiled
+    """One pixel of a path: ``cur = cost + min(prev, prev(d +- 1) + p1, pmin + p2) - pmin``, added to ``total``;
+    returns ``min(cur)``. All arrays are the (D,) vectors of that pixel."""
+    dnum = prev.shape[0]
+    new_min = np.float32(np.inf)
+    for d in range(dnum):
+        v = min(prev[d], pmin + p2)
+        if d > 0:
+            v = min(v, prev[d - 1] + p1)
+        if d < dnum - 1:
+            v = min(v, prev[d + 1] + p1)
+        nv = cost[d] + v - pmin
+        cur[d] = nv
+        total[d] += nv
+        new_min = min(new_min, nv)
+    return new_min
+
+
+def _make_four_paths(step):
+    """The kernel over a compiled :func:`_path_step` (numba resolves ``step`` when it compiles the kernel)."""
+
+    def four_paths(cost, pen_x, pen_y, p1):  # pragma: no cover - runs compiled
+        """(N, H, W, D) cost, (N, H, W) penalties -> mean over the 4 paths, (N, H, W, D) float32.
+        ``pen_x[n, y, x]``: P2 of stepping between x - 1 and x; ``pen_y`` likewise between rows."""
+        n_img, h, w, dnum = cost.shape
+        total = np.zeros((n_img, h, w, dnum), np.float32)
+        for job in numba.prange(n_img * h):  # rows: left to right, then right to left
+            n, y = job // h, job % h
+            prev = np.empty(dnum, np.float32)
+            cur = np.empty(dnum, np.float32)
+            for direction in range(2):
+                x = 0 if direction == 0 else w - 1
+                prev[:] = cost[n, y, x]
+                total[n, y, x] += prev
+                pmin = prev.min()
+                for _ in range(w - 1):
+                    p2 = pen_x[n, y, x + 1] if direction == 0 else pen_x[n, y, x]
+                    x = x + 1 if direction == 0 else x - 1
+                    pmin = step(prev, cur, cost[n, y, x], total[n, y, x], p1, p2, pmin)
+                    prev, cur = cur, prev
+        for job in numba.prange(n_img * w):  # columns: top to bottom, then bottom to top
+            n, x = job // w, job % w
+            prev = np.empty(dnum, np.float32)
+            cur = np.empty(dnum, np.float32)
+            for direction in range(2):
+                y = 0 if direction == 0 else h - 1
+                prev[:] = cost[n, y, x]
+                total[n, y, x] += prev
+                pmin = prev.min()
+                for _ in range(h - 1):
+                    p2 = pen_y[n, y + 1, x] if direction == 0 else pen_y[n, y, x]
+                    y = y + 1 if direction == 0 else y - 1
+                    pmin = step(prev, cur, cost[n, y, x], total[n, y, x], p1, p2, pmin)
+                    prev, cur = cur, prev
+        return total * np.float32(0.25)
+
+    return four_paths
 
 
 def sgm_aggregate_torch(cost: Tensor, cfg: SGMConfig, guide: Tensor | None = None) -> Tensor:

@@ -153,13 +153,33 @@ class StereoModel(nn.Module):
         f, k = self.pool_factor, self.coarse.levels
         return pool_volume(vol_l, f, k), pool_volume(vol_r, f, k)
 
+    def lrcr_context(self, features: Tensor) -> tuple[Tensor, Tensor] | tuple[None, None]:
+        """Features of the left views then the right views (as :meth:`features` returns them) -> each view's
+        context at the LRCR's resolution (border padding cropped, pooled by :attr:`pool_factor`, scaled to unit
+        mean square); (None, None) when the LRCR takes none."""
+        if self.lrcr is None or not self.lrcr.cfg.context_channels:
+            return None, None
+        c = self.lrcr.cfg.context_channels
+        if features.shape[1] != c:
+            raise InputError(f"the LRCR takes {c} context channels but the cost network gives {features.shape[1]}")
+        pad = self.border_padding
+        if pad:
+            features = features[..., pad:-pad]
+        f = self.pool_factor
+        if f > 1:
+            features = F.avg_pool2d(features, f, ceil_mode=True)
+        features = features * (c ** 0.5 if self.cost_net.normalises_features else 1.0)
+        b = features.shape[0] // 2
+        return features[:b].contiguous(), features[b:].contiguous()
+
     def refine(self, vol_l: Tensor, vol_r: Tensor, steps: int | None = None,
                early_exit: float | None = None, keep_costs: bool = True,
-               step_times: dict[str, float] | None = None) -> LRCROutput:
+               step_times: dict[str, float] | None = None,
+               context: tuple[Tensor, Tensor] | tuple[None, None] = (None, None)) -> LRCROutput:
         if self.lrcr is None:
             raise RuntimeError("this preset has no LRCR (method: wta)")
         return self.lrcr(vol_l, vol_r, steps=steps, early_exit=early_exit, keep_costs=keep_costs,
-                         step_times=step_times)
+                         step_times=step_times, context_left=context[0], context_right=context[1])
 
 
 def load_stereo_model(preset: Preset) -> StereoModel:

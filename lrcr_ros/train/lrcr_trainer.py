@@ -102,8 +102,10 @@ class StepDisparities(torch.nn.Module):
         super().__init__()
         self.lrcr = lrcr
 
-    def forward(self, vol_l: Tensor, vol_r: Tensor, steps: int) -> StepOutputs:
-        out: LRCROutput = self.lrcr(vol_l, vol_r, steps=steps, early_exit=-1.0)
+    def forward(self, vol_l: Tensor, vol_r: Tensor, steps: int, ctx_l: Tensor | None = None,
+                ctx_r: Tensor | None = None) -> StepOutputs:
+        out: LRCROutput = self.lrcr(vol_l, vol_r, steps=steps, early_exit=-1.0, context_left=ctx_l,
+                                    context_right=ctx_r)
         return tuple(out.disp_left), tuple(out.disp_right), tuple(out.costs_left), tuple(out.costs_right)
 
 
@@ -145,7 +147,7 @@ def only_visible_labelled(sample: StereoSample) -> StereoSample:
 def volume_set(model: StereoModel, cfg: TrainConfig, preset: Preset, n: int, data_seed: int, rank: int,
                jitter: float, rng_seed: int, progress: bool, loss_pixels: str = "all") -> VolumeSet:
     """The volumes of ``n`` synthetic pairs, from ``cfg.cache_dir`` when a run with the same inputs made them."""
-    key_fields = {"format": 1, "n": n, "data_seed": data_seed, "rank": rank, "jitter": jitter, "rng": rng_seed,
+    key_fields = {"format": 1 if not preset.lrcr.get("context_channels") else 2, "n": n, "data_seed": data_seed, "rank": rank, "jitter": jitter, "rng": rng_seed,
                   "height": cfg.data.height, "width": cfg.data.width, "synthetic": cfg.data.synthetic,
                   **{k: getattr(preset, k) for k in ("cost_network", "cost_head", "max_disparity", "scale",
                                                       "aggregation", "pad_borders")},
@@ -171,7 +173,8 @@ def evaluate_volumes(lrcr: LRCR, data: VolumeSet, steps: int, batch_size: int = 
     with torch.no_grad():
         for start in range(0, len(data), batch_size):
             batch = data.batch(list(range(start, min(len(data), start + batch_size))))
-            out = lrcr(batch.vol_l, batch.vol_r, steps=steps, early_exit=-1.0)
+            out = lrcr(batch.vol_l, batch.vol_r, steps=steps, early_exit=-1.0, context_left=batch.ctx_l,
+                       context_right=batch.ctx_r)
             rows = []
             for d in out.disp_left:
                 err = (d - batch.gt_l).abs()[batch.valid_l]
@@ -351,8 +354,8 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
         for batch in bar:
             batch = batch.to(device)
             with torch.autocast(device_type="cuda", dtype=torch.bfloat16, enabled=use_amp):
-                losses = step_losses(lrcr(batch.vol_l, batch.vol_r, steps), batch, cfg.peak_loss_weight,
-                                     cfg.l1_cap)
+                losses = step_losses(lrcr(batch.vol_l, batch.vol_r, steps, *batch.context), batch,
+                                     cfg.peak_loss_weight, cfg.l1_cap)
                 loss = (torch.stack(losses) * step_weights(len(losses), cfg.step_gamma).to(device)).sum()
             opt.zero_grad(set_to_none=True)
             loss.backward()

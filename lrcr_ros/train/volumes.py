@@ -31,10 +31,16 @@ class VolumeBatch:
     gt_r: Tensor
     valid_l: Tensor
     valid_r: Tensor
+    ctx_l: Tensor | None = None  # (B, C, h, w) image context of each view, for LRCRs that take one
+    ctx_r: Tensor | None = None
 
     def to(self, device: torch.device | str) -> "VolumeBatch":
-        return VolumeBatch(*(t.to(device) for t in (self.vol_l, self.vol_r, self.gt_l, self.gt_r, self.valid_l,
-                                                    self.valid_r)))
+        return VolumeBatch(*(None if t is None else t.to(device) for t in (
+            self.vol_l, self.vol_r, self.gt_l, self.gt_r, self.valid_l, self.valid_r, self.ctx_l, self.ctx_r)))
+
+    @property
+    def context(self) -> tuple[Tensor, Tensor] | tuple[None, None]:
+        return (self.ctx_l, self.ctx_r) if self.ctx_l is not None and self.ctx_r is not None else (None, None)
 
 
 def jitter_vertically(image: np.ndarray, dy: float) -> np.ndarray:
@@ -94,8 +100,9 @@ def sample_images(model: StereoModel, sample: StereoSample, jitter: float, rng: 
 @torch.no_grad()
 def volumes_of(model: StereoModel, samples: list[StereoSample], jitter: float, rng: np.random.Generator
                ) -> list[tuple[Tensor, ...]]:
-    """Samples of one size -> [(vol_l, vol_r, gt_l, gt_r, valid_l, valid_r)], the volumes (as the LRCR sees
-    them: pooled for coarse-to-fine presets) as float16.
+    """Samples of one size -> [(vol_l, vol_r, gt_l, gt_r, valid_l, valid_r[, ctx_l, ctx_r])], the volumes (as
+    the LRCR sees them: pooled for coarse-to-fine presets) and the image context (LRCRs that take one) as
+    float16.
 
     The pairs go through the cost network and the aggregation as one batch (the aggregation's scanline loop
     then runs once for all of them).
@@ -104,8 +111,12 @@ def volumes_of(model: StereoModel, samples: list[StereoSample], jitter: float, r
     device = next(model.cost_net.parameters()).device
     tl = torch.from_numpy(np.stack([p[0] for p in prepared]))[:, None].to(device)
     tr = torch.from_numpy(np.stack([p[1] for p in prepared]))[:, None].to(device)
-    vol_l, vol_r = model.lrcr_volumes(*model.volumes(tl, tr))
-    return [(vol_l[i].half().cpu(), vol_r[i].half().cpu(), *prepared[i][2]) for i in range(len(samples))]
+    feats = model.features(tl, tr)
+    vol_l, vol_r = model.volumes_from_features(feats)
+    vol_l, vol_r = model.lrcr_volumes(*model.aggregate(vol_l, vol_r, tl, tr))
+    ctx_l, ctx_r = model.lrcr_context(feats)
+    context = (lambda i: ()) if ctx_l is None else (lambda i: (ctx_l[i].half().cpu(), ctx_r[i].half().cpu()))
+    return [(vol_l[i].half().cpu(), vol_r[i].half().cpu(), *prepared[i][2], *context(i)) for i in range(len(samples))]
 
 
 class VolumeSet:
@@ -157,15 +168,19 @@ class VolumeSet:
         return VolumeSet(torch.load(path, weights_only=True))
 
     def batch(self, indices: list[int], flip: list[bool] | None = None) -> VolumeBatch:
-        cols: list[list[Tensor]] = [[] for _ in range(6)]
+        n_cols = len(self.items[indices[0]])
+        cols: list[list[Tensor]] = [[] for _ in range(n_cols)]
         for k, i in enumerate(indices):
-            vl, vr, gl, gr, ml, mr = self.items[i]
+            item = self.items[i]
             if flip is not None and flip[k]:  # mirror the pair: views swap, everything flips horizontally
-                vl, vr, gl, gr, ml, mr = (t.flip(-1) for t in (vr, vl, gr, gl, mr, ml))
-            for c, t in zip(cols, (vl, vr, gl, gr, ml, mr)):
+                swapped = [item[j ^ 1] for j in range(n_cols)]  # (l, r) pairs sit at (2k, 2k + 1)
+                item = tuple(t.flip(-1) for t in swapped)
+            for c, t in zip(cols, item):
                 c.append(t)
-        vl, vr, gl, gr, ml, mr = (torch.stack(c) for c in cols)
-        return VolumeBatch(vl.float(), vr.float(), gl, gr, ml, mr)
+        stacked = [torch.stack(c) for c in cols]
+        vl, vr, gl, gr, ml, mr = stacked[:6]
+        ctx = [t.float() for t in stacked[6:8]] if n_cols >= 8 else [None, None]
+        return VolumeBatch(vl.float(), vr.float(), gl, gr, ml, mr, *ctx)
 
     def batches(self, batch_size: int, rng: np.random.Generator, augment: bool = True) -> Iterator[VolumeBatch]:
         order = rng.permutation(len(self.items))
