@@ -1,4 +1,4 @@
-"""Metric values on hand-made examples (SPEC section 6), and the StereoSGBM reference."""
+"""Metric values on hand-made examples (docs/interfaces.md, "Metrics"), and the StereoSGBM reference."""
 from __future__ import annotations
 
 import numpy as np

@@ -23,7 +23,7 @@ def _model(seed: int = 0, **cfg) -> LRCR:
 
 
 def _step_loss(model: LRCR, vol_l, vol_r, gt_l, gt_r) -> torch.Tensor:
-    """L1 on every step, both views (the training loss of SPEC section 2)."""
+    """L1 on every step, both views (the paper's training loss)."""
     out = model(vol_l, vol_r)
     assert out.steps_run == model.cfg.steps
     return sum((dl - gt_l).abs().mean() + (dr - gt_r).abs().mean()

@@ -291,7 +291,8 @@ def test_coarse_lrcr_trains_on_pooled_volumes_and_real_pairs_choose_the_checkpoi
         tmp_path / "c.yaml", preset=coarse, name="tc", output=str(tmp_path / "runc"), epochs=2,
         val_every_iterations=2, validation_pairs={"root": str(pairs), "names": ["mb_a", "kitti_b"]},
         data={"train_samples": 4, "val_samples": 2, "height": 64, "width": 128, "seed": 5,
-              "synthetic": {"max_disparity": 64}}))
+              "synthetic": {"max_disparity": 64}, "real_pairs": {"root": str(pairs), "names": ["mb_a"],
+                                                                  "repeats": 2}}))
     from lrcr_ros.model.stereo_model import StereoModel
     from lrcr_ros.train.lrcr_trainer import training_preset, volume_set
 
@@ -303,12 +304,23 @@ def test_coarse_lrcr_trains_on_pooled_volumes_and_real_pairs_choose_the_checkpoi
     assert vol_l.shape == (8, 8, 16) and gt_l.shape == (1, 8, 16)  # 64x128 -> 32x64 -> pooled by 4
     assert float(gt_l[valid_l].max()) <= 7 and float(gt_l[valid_l].min()) >= -0.5
 
+    from lrcr_ros.train.lrcr_trainer import real_pair_set
+
+    real = real_pair_set(model, preset, cfg.data.real_pairs)
+    assert len(real) == 2  # one pair, twice
+    _, _, rgt_l, rgt_r, rvalid_l, rvalid_r = real.items[0]
+    assert rvalid_l.any() and not rvalid_r.any()  # left ground truth only
+    mixed = data.extend(real)
+    assert mixed.crop_size() == (6, 12)  # the 48x96 real pair at range 32: half resolution, pooled by 2
+    batch = next(mixed.batches(4, np.random.default_rng(0)))
+    assert batch.vol_l.shape == (4, 8, 6, 12) and batch.ctx_l is None
+
     last = train_lrcr(cfg, progress=False)
     best = json.loads((tmp_path / "runc" / "best.json").read_text())
     assert best["iteration"] is not None and best["pairs_geo"] > 0 and best["pairs_geo_steps0"] > 0
     assert (tmp_path / "runc" / "best.pt").is_file()
     rows = list(csv.DictReader((tmp_path / "runc" / "log.csv").open()))
-    assert sum(1 for r in rows if r["pairs_geo"]) == 2  # 4 pairs / batch 2 x 2 epochs = 4 iterations, every 2nd
+    assert sum(1 for r in rows if r["pairs_geo"]) == 3  # 6 items / batch 2 x 2 epochs = 6 iterations, every 2nd
     pipe = StereoPipeline.from_model(str(last), max_disparity=48)  # any range with the same weights
     rng = np.random.default_rng(1)
     left = rng.integers(0, 255, (64, 128, 3), dtype=np.uint8)

@@ -1,4 +1,4 @@
-"""Disparity metrics (SPEC section 6). Every function takes an explicit valid mask: state it with every number.
+"""Disparity metrics (docs/interfaces.md, "Metrics"). Every function takes an explicit valid mask: state it with every number.
 
 Predictions that are not finite (holes) count as errors of infinite size, so they are bad at every threshold
 and excluded from nothing: score a hole-filled variant separately if one is wanted.
@@ -78,7 +78,7 @@ def pooled_metrics(per_frame: list[tuple[np.ndarray, np.ndarray, np.ndarray]], d
 
 def left_right_consistent(disp_left: np.ndarray, disp_right: np.ndarray, threshold: float = 1.0) -> np.ndarray:
     """Pixels of the left view whose disparity agrees with the right view's, seen from the left:
-    ``|D_L(x) - D_R(x - D_L(x))| <= threshold`` (linear along the row, clamped at the border; SPEC section 2).
+    ``|D_L(x) - D_R(x - D_L(x))| <= threshold`` (linear along the row, clamped at the border).
     Holes (non-finite values) in either map are inconsistent."""
     import torch
 

@@ -8,7 +8,7 @@ from .warp import left_to_right, right_to_left
 
 
 def induced_disparities(disp_left: Tensor, disp_right: Tensor) -> tuple[Tensor, Tensor]:
-    """``(D'_left, D'_right)``: each view's disparity as predicted by the other view (SPEC section 2)."""
+    """``(D'_left, D'_right)``: each view's disparity as predicted by the other view (the paper's comparative branch)."""
     return right_to_left(disp_left, disp_right), left_to_right(disp_right, disp_left)
 
 

@@ -8,7 +8,7 @@ State = tuple[Tensor, Tensor]  # (H, C)
 
 
 class ConvLSTMCell(nn.Module):
-    """One ConvLSTM layer (SPEC section 2)::
+    """One ConvLSTM layer, equation (1) of the paper::
 
         i = sig(Wxi*X + Whi*H + Wci o C_prev + bi)
         f = sig(Wxf*X + Whf*H + Wcf o C_prev + bf)

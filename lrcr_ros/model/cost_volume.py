@@ -1,6 +1,6 @@
 """Left and right matching-cost volumes from one feature pass per view.
 
-Conventions (SPEC section 1), with ``D`` disparity levels ``0 .. D-1``:
+Conventions (docs/interfaces.md, "Conventions"), with ``D`` disparity levels ``0 .. D-1``:
 
 * ``C_L[d, y, x] = cost(L(x, y), R(x - d, y))``
 * ``C_R[d, y, x] = cost(R(x, y), L(x + d, y)) = C_L[d, y, x + d]``

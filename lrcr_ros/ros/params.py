@@ -6,6 +6,7 @@ Names are stable: ``config/stereo_node.yaml``, docs/node.md and the bag tools us
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from typing import Any
 
@@ -129,3 +130,24 @@ def declare(node, specs: tuple[ParamSpec, ...]) -> dict[str, Any]:
             raise InputError(problem)
         values[spec.name] = value
     return values
+
+
+def parameter_table() -> str:
+    """Every parameter as a Markdown table (name, default, range or choices, live, description): the table of
+    docs/interfaces.md, which a test keeps equal to this. Live defaults other than fixed ones are the model's."""
+    from ..model.postprocess import PostProcessConfig
+
+    rows = ["| parameter | default | range | live | description |", "|---|---|---|---|---|"]
+    for spec in (*STATIC_PARAMS, *live_params(0, PostProcessConfig().to_dict())):
+        model_default = spec.live and (spec.name == "steps" or spec.name.startswith("postprocess."))
+        default = "the model's" if model_default else f"`{json.dumps(spec.default)}`"
+        if spec.int_range is not None:
+            allowed = f"{spec.int_range[0]}..{spec.int_range[1]}"
+        elif spec.float_range is not None:
+            allowed = f"{spec.float_range[0]:g}..{spec.float_range[1]:g}"
+        elif spec.choices is not None:
+            allowed = ", ".join(spec.choices)
+        else:
+            allowed = ""
+        rows.append(f"| `{spec.name}` | {default} | {allowed} | {'yes' if spec.live else ''} | {spec.description} |")
+    return "\n".join(rows) + "\n"

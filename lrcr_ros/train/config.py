@@ -27,6 +27,11 @@ class DataConfig:
     synthetic: dict[str, Any] = field(default_factory=dict)  # extra SyntheticConfig fields
     vertical_jitter: float = 0.5  # max |dy| (px) of a random sub-pixel vertical shift of the right image
     refresh_every: int = 0  # epochs between regenerating the training set with new seeds (0: never)
+    # real pairs trained on beside the synthetic ones: {root: DIR, names: [...], repeats: N} (pairs folder
+    # layout, lrcr_ros/data/pairs.py; left ground truth only). Each pair runs at its own range; its volumes are
+    # computed once, and each of its N copies in the training set is a random crop of the synthetic pairs' size
+    # at every batch. A root that does not exist is an error (the run would silently train on less).
+    real_pairs: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""The LRCR's two training stages (SPEC section 2): stage 1 non-recurrent (T = 1), stage 2 from stage 1, T = 5.
+"""The LRCR's two training stages (the paper's "Training" section): stage 1 non-recurrent (T = 1), stage 2 from stage 1, T = 5.
 
 L1 over labelled pixels at every step for both views. The cost network (and aggregation) is frozen: its
 volumes are computed once per synthetic pair (:mod:`.volumes`). Checkpoints every epoch (``last.pt`` is a
@@ -28,7 +28,7 @@ from ..presets import Preset, resolve_model
 from .config import TrainConfig, synthetic_config
 from .distributed import DistInfo, init_distributed, mean_across_ranks, shutdown_distributed
 from .log import CSVLog, plot_curves
-from .volumes import VolumeBatch, VolumeSet
+from .volumes import VolumeBatch, VolumeSet, volumes_of
 
 LOG_COLUMNS = ["iteration", "epoch", "lr", "loss", "loss_first", "loss_last", "val_epe", "val_bad2",
                "val_epe_first", "val_bad2_first", "real_epe", "real_bad2", "pairs_geo", "pairs_geo_steps0",
@@ -163,6 +163,26 @@ def volume_set(model: StereoModel, cfg: TrainConfig, preset: Preset, n: int, dat
     if path is not None:
         data.save(path)
     return data
+
+
+def real_pair_set(model: StereoModel, preset: Preset, spec: dict) -> VolumeSet | None:
+    """The volumes of ``spec``'s real pairs, each at its own range, every pair ``repeats`` times (None if no
+    pairs are configured)."""
+    from ..data.pairs import PairFolder
+
+    if not spec:
+        return None
+    root = Path(str(spec.get("root", "")))
+    if not root.is_dir():
+        raise InputError(f"data.real_pairs root {root} does not exist")
+    folder = PairFolder(root, list(spec.get("names") or []) or None)
+    repeats = int(spec.get("repeats", 1))
+    items = []
+    for i in range(len(folder)):
+        sample = folder[i]
+        ranged = preset.with_max_disparity(int(sample.max_disparity)) if preset.any_range else preset
+        items += volumes_of(_ranged_model(model, ranged), [sample], 0.0, np.random.default_rng(0)) * repeats
+    return VolumeSet(items)
 
 
 def evaluate_volumes(lrcr: LRCR, data: VolumeSet, steps: int, batch_size: int = 4) -> dict[str, list[float]]:
@@ -309,12 +329,18 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
                           cfg.data.vertical_jitter, cfg.seed + info.rank + generation, show_progress,
                           cfg.loss_pixels)
 
-    train_set = training_set(start_epoch // cfg.data.refresh_every if cfg.data.refresh_every else 0,
-                             progress and info.is_main)
+    real_set = real_pair_set(model, preset, cfg.data.real_pairs)
+
+    def with_real(data: VolumeSet) -> VolumeSet:
+        return data if real_set is None else data.extend(real_set)
+
+    train_set = with_real(training_set(start_epoch // cfg.data.refresh_every if cfg.data.refresh_every else 0,
+                                       progress and info.is_main))
     val_set = volume_set(model, cfg, preset, cfg.data.val_samples, cfg.data.val_seed, 0, 0.0, cfg.seed,
                          False) if info.is_main and cfg.data.val_samples else None
     if info.is_main:
-        print(f"{cfg.name}: {len(train_set)} training pairs per rank x {info.world_size} rank(s), "
+        print(f"{cfg.name}: {len(train_set)} training pairs per rank x {info.world_size} rank(s) "
+              f"({0 if real_set is None else len(real_set)} of them real), "
               f"volumes built in {time.perf_counter() - t_build:.0f} s", flush=True)
     pairs = validation_folder(cfg) if info.is_main else None
     best_path = out_dir / "best.json"
@@ -343,7 +369,7 @@ def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
     t0 = time.perf_counter()
     for epoch in range(start_epoch, cfg.epochs):
         if cfg.data.refresh_every and epoch > start_epoch and epoch % cfg.data.refresh_every == 0:
-            train_set = training_set(epoch // cfg.data.refresh_every, False)
+            train_set = with_real(training_set(epoch // cfg.data.refresh_every, False))
         lrcr.train()
         batches = list(train_set.batches(cfg.batch_size, rng))
         bar = batches

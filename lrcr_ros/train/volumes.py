@@ -8,7 +8,7 @@ pair, so flipping swaps the views).
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -77,8 +77,11 @@ def sample_images(model: StereoModel, sample: StereoSample, jitter: float, rng: 
                   ) -> tuple[np.ndarray, np.ndarray, tuple[Tensor, ...]]:
     """One sample -> standardised working-resolution images and (gt_l, gt_r, valid_l, valid_r) tensors at the
     LRCR's resolution (pooled for coarse-to-fine presets)."""
-    if sample.disparity is None or sample.disparity_right is None:
-        raise ValueError(f"sample {sample.name!r} lacks left or right ground truth; LRCR training needs both")
+    if sample.disparity is None:
+        raise ValueError(f"sample {sample.name!r} has no ground truth; LRCR training needs the left view's")
+    if sample.disparity_right is None:  # real pairs: the left view's ground truth only; the right view unlabelled
+        sample = replace(sample, disparity_right=np.zeros(sample.shape, np.float32),
+                         valid_right=np.zeros(sample.shape, bool))
     right = sample.right
     if jitter > 0:
         right = jitter_vertically(right, float(rng.uniform(-jitter, jitter)))
@@ -167,11 +170,27 @@ class VolumeSet:
     def load(path: str | Path) -> "VolumeSet":
         return VolumeSet(torch.load(path, weights_only=True))
 
-    def batch(self, indices: list[int], flip: list[bool] | None = None) -> VolumeBatch:
+    def extend(self, other: "VolumeSet") -> "VolumeSet":
+        """Both sets' items in one set (e.g. synthetic pairs and crops of real ones)."""
+        return VolumeSet(self.items + other.items)
+
+    def crop_size(self) -> tuple[int, int]:
+        """The largest (h, w) every item has: what :meth:`batches` crops items of several sizes to."""
+        return (min(int(t[0].shape[-2]) for t in self.items), min(int(t[0].shape[-1]) for t in self.items))
+
+    def batch(self, indices: list[int], flip: list[bool] | None = None,
+              crop: tuple[int, int] | None = None, rng: np.random.Generator | None = None) -> VolumeBatch:
+        """Items stacked; ``flip`` mirrors some (views swapped); ``crop`` cuts each to (h, w) at a random place
+        (``rng``), so items of several sizes batch together."""
         n_cols = len(self.items[indices[0]])
         cols: list[list[Tensor]] = [[] for _ in range(n_cols)]
         for k, i in enumerate(indices):
             item = self.items[i]
+            if crop is not None:
+                h, w = item[0].shape[-2:]
+                y0 = int(rng.integers(0, h - crop[0] + 1)) if rng is not None else 0
+                x0 = int(rng.integers(0, w - crop[1] + 1)) if rng is not None else 0
+                item = tuple(t[..., y0: y0 + crop[0], x0: x0 + crop[1]] for t in item)
             if flip is not None and flip[k]:  # mirror the pair: views swap, everything flips horizontally
                 swapped = [item[j ^ 1] for j in range(n_cols)]  # (l, r) pairs sit at (2k, 2k + 1)
                 item = tuple(t.flip(-1) for t in swapped)
@@ -183,8 +202,12 @@ class VolumeSet:
         return VolumeBatch(vl.float(), vr.float(), gl, gr, ml, mr, *ctx)
 
     def batches(self, batch_size: int, rng: np.random.Generator, augment: bool = True) -> Iterator[VolumeBatch]:
+        """Shuffled batches, half of the items mirrored when ``augment``; items of several sizes are cropped
+        at random to :meth:`crop_size`."""
         order = rng.permutation(len(self.items))
+        crop = self.crop_size()
+        same = all(tuple(t[0].shape[-2:]) == crop for t in self.items)
         for start in range(0, len(order) - batch_size + 1, batch_size):
             idx = [int(i) for i in order[start: start + batch_size]]
             flips = [bool(f) for f in rng.random(len(idx)) < 0.5] if augment else None
-            yield self.batch(idx, flips)
+            yield self.batch(idx, flips, None if same else crop, rng)
