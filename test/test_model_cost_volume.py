@@ -9,7 +9,7 @@ import torch.nn.functional as F
 
 from lrcr_ros.model.cost_net import CostNetSpec, MatchingCostNet, load_pretrained_mccnn
 from lrcr_ros.model.cost_volume import (
-    cost_volumes, decision_cost_volume, dot_cost_volume, dot_cost_volume_naive, invalid_cost_for,
+    cost_volumes, decision_cost_volume, dot_cost_volume, dot_cost_volume_naive, INVALID_COST,
     right_volume_from_left,
 )
 
@@ -94,9 +94,15 @@ def test_hybrid_head_averages_fast_and_decision_costs() -> None:
         cost_volumes(net, left, right, dnum, head="bogus")
 
 
-def test_invalid_cost_is_the_worst_cost_of_each_head() -> None:
-    assert invalid_cost_for(MatchingCostNet(CostNetSpec("mccnn_fast"))) == 1.0
-    assert invalid_cost_for(_small_hybrid_net()) == 0.0
+def test_entries_without_a_partner_get_the_worst_cost_of_each_head() -> None:
+    torch.manual_seed(0)
+    left, right = torch.randn(1, 8, 4, 10), torch.randn(1, 8, 4, 10)
+    fast = MatchingCostNet(CostNetSpec("highway_fast", channels=8))
+    for head, net in (("fast", fast), ("decision", _small_hybrid_net()), ("hybrid", _small_hybrid_net())):
+        feats_l, feats_r = (left, right) if head == "fast" else (left[:, :net.spec.channels], right[:, :net.spec.channels])
+        vol_l, vol_r = cost_volumes(net, feats_l, feats_r, 4, head=head)
+        assert torch.all(vol_l[0, 3, :, :3] == INVALID_COST[head]) and torch.all(vol_r[0, 3, :, -3:] == INVALID_COST[head])
+    assert INVALID_COST == {"fast": 1.0, "decision": 0.0, "hybrid": 0.5}
 
 
 def _shifted_texture(shift: int, h: int = 48, w: int = 96, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -106,14 +106,6 @@ class ReplayNode:
         return all(self.pubs[r].get_subscription_count() > 0 for r in roles) and \
             self.node.count_publishers(self.topic("disparity")) > 0
 
-    def subscriber_qos(self, role: str) -> list[str]:
-        """Reliability of the subscriptions on one input topic (for messages about QoS)."""
-        import rclpy.qos as qos
-
-        infos = self.node.get_subscriptions_info_by_topic(self.topic(INPUT_NAMES[role]))
-        return ["best_effort" if i.qos_profile.reliability == qos.ReliabilityPolicy.BEST_EFFORT else "reliable"
-                for i in infos]
-
     def publish(self, role: str, raw: bytes, msgtype: str) -> float:
         self.pubs[role].publish(little_endian_cdr(raw, msgtype))
         return time.monotonic()

@@ -76,10 +76,6 @@ class BagSource:
                 out[topic] = out.get(topic, 0) + n
         return out
 
-    @property
-    def salvaged(self) -> bool:
-        return any(p.salvage is not None for p in self.parts)
-
     def describe_topics(self) -> str:
         """``/a (type, N msgs), /b (...)`` for error messages."""
         counts = self.counts

@@ -21,34 +21,39 @@ def _errors(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> tuple[np.nda
     return err, gt[mask]
 
 
-def epe(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> float:
-    """Mean absolute error over valid pixels; holes (non-finite predictions) are left out of the mean."""
-    err, _ = _errors(pred, gt, valid)
+def _mean_finite(err: np.ndarray) -> float:
     finite = np.isfinite(err)
     return float(err[finite].mean()) if finite.any() else float("nan")
 
 
+def _percent(mask: np.ndarray) -> float:
+    return float(mask.mean() * 100.0) if mask.size else float("nan")
+
+
+def _d1_outlier(err: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    return (err > 3.0) & (err > 0.05 * np.abs(gt))
+
+
+def epe(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> float:
+    """Mean absolute error over valid pixels; holes (non-finite predictions) are left out of the mean."""
+    return _mean_finite(_errors(pred, gt, valid)[0])
+
+
 def bad_pixel_rate(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray, threshold: float) -> float:
     """Percentage of valid pixels with error > threshold (holes count as bad)."""
-    err, _ = _errors(pred, gt, valid)
-    return float((err > threshold).mean() * 100.0) if err.size else float("nan")
+    return _percent(_errors(pred, gt, valid)[0] > threshold)
 
 
 def d1_outliers(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> tuple[int, int]:
     """KITTI D1 counts: (outliers, valid pixels); outlier if error > 3 px and > 5 % of the true disparity."""
     err, g = _errors(pred, gt, valid)
-    return int(((err > 3.0) & (err > 0.05 * np.abs(g))).sum()), int(err.size)
+    return int(_d1_outlier(err, g).sum()), int(err.size)
 
 
 def d1_all(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> float:
     """KITTI D1 percentage for one frame (pool :func:`d1_outliers` counts for a pixel-weighted set figure)."""
-    bad, n = d1_outliers(pred, gt, valid)
-    return 100.0 * bad / n if n else float("nan")
-
-
-def hole_rate(pred: np.ndarray, valid: np.ndarray) -> float:
-    """Percentage of valid pixels without a finite prediction."""
-    return float((~np.isfinite(pred[valid])).mean() * 100.0) if valid.any() else float("nan")
+    err, g = _errors(pred, gt, valid)
+    return _percent(_d1_outlier(err, g))
 
 
 def disparity_metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray, d1: bool = False) -> dict[str, float]:
@@ -57,22 +62,18 @@ def disparity_metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray, d1: b
 
 
 def pooled_metrics(per_frame: list[tuple[np.ndarray, np.ndarray, np.ndarray]], d1: bool = False) -> dict[str, float]:
-    """Pixel-weighted metrics over a set of (pred, gt, valid) frames (KITTI's way of averaging)."""
-    errs, gts = [], []
-    for pred, gt, valid in per_frame:
-        e, g = _errors(pred, gt, valid)
-        errs.append(e)
-        gts.append(g)
-    err = np.concatenate(errs) if errs else np.zeros(0)
-    g = np.concatenate(gts) if gts else np.zeros(0)
-    finite = np.isfinite(err)
-    out = {"epe": float(err[finite].mean()) if finite.any() else float("nan")}
+    """Pixel-weighted metrics over a set of (pred, gt, valid) frames (KITTI's way of averaging): the per-frame
+    metrics above over all frames' valid pixels at once."""
+    pairs = [_errors(pred, gt, valid) for pred, gt, valid in per_frame]
+    err = np.concatenate([e for e, _ in pairs]) if pairs else np.zeros(0)
+    g = np.concatenate([t for _, t in pairs]) if pairs else np.zeros(0)
+    out = {"epe": _mean_finite(err)}
     for t in THRESHOLDS:
-        out[f"bad{t}"] = float((err > t).mean() * 100.0) if err.size else float("nan")
-    out["holes"] = float((~finite).mean() * 100.0) if err.size else float("nan")
+        out[f"bad{t}"] = _percent(err > t)
+    out["holes"] = _percent(~np.isfinite(err))
     out["pixels"] = int(err.size)
     if d1:
-        out["d1"] = float(((err > 3.0) & (err > 0.05 * np.abs(g))).mean() * 100.0) if err.size else float("nan")
+        out["d1"] = _percent(_d1_outlier(err, g))
     return out
 
 

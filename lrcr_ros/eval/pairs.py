@@ -18,7 +18,7 @@ import numpy as np
 
 from ..data.pairs import PairFolder
 from ..errors import InputError
-from .metrics import bad_pixel_rate, d1_outliers, epe
+from .metrics import bad_pixel_rate, d1_all, epe
 from .sgbm import sgbm_disparity
 
 HEADLINE = {"kitti": "D1-all", "middlebury": "bad-2", "eth3d": "bad-1", "sceneflow": "bad-1", "unknown": "bad-2"}
@@ -29,8 +29,7 @@ def headline_error(domain: str, pred: np.ndarray, gt: np.ndarray, valid: np.ndar
     """The domain's headline error (percent) of one prediction over ``valid``."""
     metric = HEADLINE.get(domain, "bad-2")
     if metric == "D1-all":
-        bad, n = d1_outliers(pred, gt, valid)
-        return 100.0 * bad / n if n else float("nan")
+        return d1_all(pred, gt, valid)
     return bad_pixel_rate(pred, gt, valid, 1.0 if metric == "bad-1" else 2.0)
 
 

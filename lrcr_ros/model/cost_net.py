@@ -170,10 +170,6 @@ class MatchingCostNet(nn.Module):
             feats = F.normalize(feats, p=2, dim=1)
         return feats
 
-    def fast_similarity(self, left: Tensor, right: Tensor) -> Tensor:
-        """Cosine similarity of aligned feature maps (features already normalised by :meth:`features`)."""
-        return (left * right).sum(dim=1, keepdim=True)
-
     def patch_features(self, patches: Tensor) -> Tensor:
         """(N, 1, 11, 11) patches -> (N, C) features (training on patches, no padding)."""
         feats = self.features_net(patches).flatten(1)

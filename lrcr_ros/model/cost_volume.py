@@ -98,9 +98,9 @@ def decision_cost_volume(
     return vol
 
 
-def invalid_cost_for(net: MatchingCostNet) -> float:
-    """Worst cost a head can produce: 1 for cosine heads (-(-1)), 0 for decision heads (-(0))."""
-    return 0.0 if net.decision is not None else 1.0
+# the worst cost each head can produce, given to entries without a partner: -(-1) for the cosine (fast) head,
+# -(0) for a decision head's probability, their mean for the hybrid head
+INVALID_COST = {"fast": 1.0, "decision": 0.0, "hybrid": 0.5}
 
 
 def cost_volumes(
@@ -114,18 +114,15 @@ def cost_volumes(
     if head == "auto":
         head = "decision" if net.decision is not None and not net.normalises_features else (
             "hybrid" if net.decision is not None else "fast")
+    if head not in INVALID_COST:
+        raise ValueError(f"unknown cost head {head!r}; expected fast, decision, hybrid or auto")
     if head == "fast":
-        invalid = 1.0
-        left_vol = dot_cost_volume(left_features, right_features, num_disparities, invalid)
-    elif head in ("decision", "hybrid"):
+        left_vol = dot_cost_volume(left_features, right_features, num_disparities, INVALID_COST["fast"])
+    else:
         if net.decision is None:
             raise ValueError(f"head {head!r} needs a cost network with a decision network ({net.spec.kind} has none)")
-        invalid = 0.0
-        left_vol = decision_cost_volume(net, left_features, right_features, num_disparities, invalid)
+        left_vol = decision_cost_volume(net, left_features, right_features, num_disparities, INVALID_COST["decision"])
         if head == "hybrid":
-            invalid = 0.5
-            left_vol = 0.5 * (left_vol + dot_cost_volume(left_features, right_features, num_disparities, 1.0))
-            mask_left_border(left_vol, invalid)
-    else:
-        raise ValueError(f"unknown cost head {head!r}; expected fast, decision, hybrid or auto")
-    return left_vol, right_volume_from_left(left_vol, invalid)
+            fast = dot_cost_volume(left_features, right_features, num_disparities, INVALID_COST["fast"])
+            left_vol = mask_left_border(0.5 * (left_vol + fast), INVALID_COST["hybrid"])
+    return left_vol, right_volume_from_left(left_vol, INVALID_COST[head])
