@@ -14,7 +14,7 @@ from lrcr_ros.eval.evaluate import SYNTHETIC_TEST_SEED
 from lrcr_ros.eval.metrics import disparity_metrics
 from lrcr_ros.pipeline import StereoPipeline
 from lrcr_ros.presets import WEIGHTS_DIR, Preset, config_dir, preset_names, resolve_model
-from lrcr_ros.train.config import TrainConfig, load_train_config
+from lrcr_ros.train.config import DataConfig, TrainConfig, load_train_config
 from lrcr_ros.train.lrcr_trainer import training_preset
 
 SHIPPED = sorted(WEIGHTS_DIR.glob("*.pt"))
@@ -78,10 +78,13 @@ def test_each_checkpoint_was_trained_by_a_committed_training_config(path: Path):
     TrainConfig after the weights were trained must be at its default (the old computation)."""
     shipped, config = shipped_and_committed_config(path)
     committed = json.loads(json.dumps(load_train_config(config).to_dict(), default=str))
-    fields = TrainConfig.__dataclass_fields__
-    for key in set(committed) - set(shipped):
-        default = fields[key].default_factory() if fields[key].default is MISSING else fields[key].default
-        shipped[key] = json.loads(json.dumps(default, default=str))
+    def fill_defaults(stored: dict, now: dict, fields: dict) -> None:
+        for key in set(now) - set(stored):
+            default = fields[key].default_factory() if fields[key].default is MISSING else fields[key].default
+            stored[key] = json.loads(json.dumps(default, default=str))
+
+    fill_defaults(shipped, committed, TrainConfig.__dataclass_fields__)
+    fill_defaults(shipped["data"], committed["data"], DataConfig.__dataclass_fields__)
     assert committed == shipped, config.name
 
 
@@ -119,3 +122,29 @@ def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
         assert all(bare.lrcr.get(k) == v for k, v in preset.lrcr.items()), name
         checked += 1
     assert checked >= 4
+
+
+# Golden figures of the shipped default on a real pair (Motorcycle at half size, range 64, all pixels with ground
+# truth): measured with the committed weights by this test's own computation. A retrain, a changed preset or a
+# changed pipeline moves them; then re-measure and update them with the README's figures.
+GOLDEN_MOTORCYCLE_HALF = {"steps0_bad2": None, "bad2": None}
+
+
+def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_output():
+    import cv2
+    import skimage.data
+
+    left, right, gt = skimage.data.stereo_motorcycle()
+    size = (left.shape[1] // 2, left.shape[0] // 2)
+    left, right = cv2.resize(left, size, interpolation=cv2.INTER_AREA), cv2.resize(right, size, interpolation=cv2.INTER_AREA)
+    gt = cv2.resize(np.where(np.isfinite(gt), gt, 0).astype(np.float32), size, interpolation=cv2.INTER_NEAREST) / 2
+    valid = gt > 0
+    got = {}
+    disps = {}
+    for key, steps in (("steps0_bad2", 0), ("bad2", None)):
+        pipe = StereoPipeline.from_model("default", max_disparity=64, steps=steps, threads=2)
+        disps[key] = pipe(left, right, right_view=False).disparity
+        got[key] = disparity_metrics(disps[key], gt, valid)["bad2"]
+    assert float(np.abs(disps["bad2"] - disps["steps0_bad2"]).max()) > 1.0  # the refinement does something
+    for key, value in GOLDEN_MOTORCYCLE_HALF.items():
+        assert value is not None and abs(got[key] - value) < 0.05, (key, got[key], value)
