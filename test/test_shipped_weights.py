@@ -127,7 +127,7 @@ def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
 # Golden figures of the shipped default on a real pair (Motorcycle at half size, range 64, all pixels with ground
 # truth): measured with the committed weights by this test's own computation. A retrain, a changed preset or a
 # changed pipeline moves them; then re-measure and update them with the README's figures.
-GOLDEN_MOTORCYCLE_HALF = {"steps0_bad2": None, "bad2": None}
+GOLDEN_MOTORCYCLE_HALF = {"steps0_bad2": 11.162, "bad2": 11.291}  # 2026-12-17, weights/coarse.pt (iteration 750)
 
 
 def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_output():

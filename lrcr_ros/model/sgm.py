@@ -111,9 +111,9 @@ def _sgm_kernel():
     """Compile the four-path kernel once per process (numba caches the machine code on disk)."""
     global _KERNEL
     if _KERNEL is None:
-        jit = numba.njit(fastmath=True, cache=True)
-        step = jit(_path_step)
-        _KERNEL = numba.njit(parallel=True, fastmath=True, cache=True)(_make_four_paths(step))
+        step = numba.njit(fastmath=True, cache=True)(_path_step)
+        scan = numba.njit(fastmath=True, cache=True)(_make_scan_line(step))
+        _KERNEL = numba.njit(parallel=True, fastmath=True, cache=True)(_make_four_paths(scan))
     return _KERNEL
 
 
@@ -135,42 +135,42 @@ def _path_step(prev, cur, cost, total, p1, p2, pmin):  # pragma: no cover - runs
     return new_min
 
 
-def _make_four_paths(step):
-    """The kernel over a compiled :func:`_path_step` (numba resolves ``step`` when it compiles the kernel)."""
+def _make_scan_line(step):
+    """Both directions along one scanline, over a compiled :func:`_path_step`."""
+
+    def scan_line(cost, pen, total, p1):  # pragma: no cover - runs compiled
+        """``cost``, ``total``: (L, D) views of one row or column; ``pen[i]``: P2 of stepping between i - 1 and i."""
+        length, dnum = cost.shape
+        prev = np.empty(dnum, np.float32)
+        cur = np.empty(dnum, np.float32)
+        for direction in range(2):
+            i = 0 if direction == 0 else length - 1
+            prev[:] = cost[i]
+            total[i] += prev
+            pmin = prev.min()
+            for _ in range(length - 1):
+                p2 = pen[i + 1] if direction == 0 else pen[i]
+                i = i + 1 if direction == 0 else i - 1
+                pmin = step(prev, cur, cost[i], total[i], p1, p2, pmin)
+                prev, cur = cur, prev
+
+    return scan_line
+
+
+def _make_four_paths(scan):
+    """The kernel over a compiled scanline pass (numba resolves ``scan`` when it compiles the kernel)."""
 
     def four_paths(cost, pen_x, pen_y, p1):  # pragma: no cover - runs compiled
         """(N, H, W, D) cost, (N, H, W) penalties -> mean over the 4 paths, (N, H, W, D) float32.
         ``pen_x[n, y, x]``: P2 of stepping between x - 1 and x; ``pen_y`` likewise between rows."""
-        n_img, h, w, dnum = cost.shape
-        total = np.zeros((n_img, h, w, dnum), np.float32)
-        for job in numba.prange(n_img * h):  # rows: left to right, then right to left
+        n_img, h, w, _ = cost.shape
+        total = np.zeros(cost.shape, np.float32)
+        for job in numba.prange(n_img * h):  # rows
             n, y = job // h, job % h
-            prev = np.empty(dnum, np.float32)
-            cur = np.empty(dnum, np.float32)
-            for direction in range(2):
-                x = 0 if direction == 0 else w - 1
-                prev[:] = cost[n, y, x]
-                total[n, y, x] += prev
-                pmin = prev.min()
-                for _ in range(w - 1):
-                    p2 = pen_x[n, y, x + 1] if direction == 0 else pen_x[n, y, x]
-                    x = x + 1 if direction == 0 else x - 1
-                    pmin = step(prev, cur, cost[n, y, x], total[n, y, x], p1, p2, pmin)
-                    prev, cur = cur, prev
-        for job in numba.prange(n_img * w):  # columns: top to bottom, then bottom to top
+            scan(cost[n, y], pen_x[n, y], total[n, y], p1)
+        for job in numba.prange(n_img * w):  # columns
             n, x = job // w, job % w
-            prev = np.empty(dnum, np.float32)
-            cur = np.empty(dnum, np.float32)
-            for direction in range(2):
-                y = 0 if direction == 0 else h - 1
-                prev[:] = cost[n, y, x]
-                total[n, y, x] += prev
-                pmin = prev.min()
-                for _ in range(h - 1):
-                    p2 = pen_y[n, y + 1, x] if direction == 0 else pen_y[n, y, x]
-                    y = y + 1 if direction == 0 else y - 1
-                    pmin = step(prev, cur, cost[n, y, x], total[n, y, x], p1, p2, pmin)
-                    prev, cur = cur, prev
+            scan(cost[n, :, x], pen_y[n, :, x], total[n, :, x], p1)
         return total * np.float32(0.25)
 
     return four_paths
