@@ -76,3 +76,16 @@ def test_compiled_sgm_equals_the_torch_recurrence() -> None:
         ref = sgm_aggregate_torch(cost, cfg, guide)
         assert torch.allclose(sgm_aggregate_compiled(cost, cfg, guide), ref, atol=1e-5)
         assert torch.allclose(sgm_aggregate(cost, cfg, guide), ref, atol=1e-5)
+
+
+def test_a_model_at_another_range_shares_its_weights_and_pools_more() -> None:
+    from lrcr_ros.model.stereo_model import StereoModel
+    from lrcr_ros.presets import resolve_model
+
+    preset = resolve_model("lrcr_coarse")
+    model = StereoModel(preset, load_pretrained=False)
+    wide = model.at_range(preset.with_max_disparity(256))
+    assert wide.lrcr is model.lrcr and wide.cost_net is model.cost_net
+    assert (model.pool_factor, wide.pool_factor) == (2, 4) and model.preset.max_disparity == 128
+    with pytest.raises(ValueError, match="same preset"):
+        model.at_range(resolve_model("fast"))

@@ -1,6 +1,7 @@
 """Cost network + (optional) aggregation + LRCR, built from a preset: the learned part of the pipeline."""
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import torch
@@ -90,6 +91,15 @@ class StereoModel(nn.Module):
     @property
     def num_disparities(self) -> int:
         return self.preset.num_disparities
+
+    def at_range(self, preset: Preset) -> "StereoModel":
+        """This model's weights under ``preset``, the same preset at another range
+        (:meth:`Preset.with_max_disparity`): a shallow copy sharing every module and parameter."""
+        if preset.to_dict() | {"max_disparity": 0} != self.preset.to_dict() | {"max_disparity": 0}:
+            raise ValueError(f"at_range takes the same preset at another range, not {preset.name!r}")
+        ranged = copy.copy(self)
+        ranged.preset = preset
+        return ranged
 
     @property
     def border_padding(self) -> int:

@@ -181,7 +181,7 @@ def real_pair_set(model: StereoModel, preset: Preset, spec: dict) -> VolumeSet |
     for i in range(len(folder)):
         sample = folder[i]
         ranged = preset.with_max_disparity(int(sample.max_disparity)) if preset.any_range else preset
-        items += volumes_of(_ranged_model(model, ranged), [sample], 0.0, np.random.default_rng(0)) * repeats
+        items += volumes_of(model.at_range(ranged), [sample], 0.0, np.random.default_rng(0)) * repeats
     return VolumeSet(items)
 
 
@@ -250,7 +250,7 @@ def pairs_validation(model: StereoModel, preset: Preset, steps: int, folder) -> 
     for i in range(len(folder)):
         sample = folder[i]
         ranged = preset.with_max_disparity(int(sample.max_disparity)) if preset.any_range else preset
-        pipe = StereoPipeline(ranged, _ranged_model(model, ranged), device=str(next(model.parameters()).device))
+        pipe = StereoPipeline(ranged, model.at_range(ranged), device=str(next(model.parameters()).device))
         pipe.set_steps(steps)
         pipe.early_exit = None
         pred = pipe(sample.left, sample.right, right_view=False).disparity
@@ -259,15 +259,6 @@ def pairs_validation(model: StereoModel, preset: Preset, steps: int, folder) -> 
     model.train(was_training)
     model.cost_net.eval()
     return geometric_mean([float(np.mean(v)) for v in per_domain.values()])
-
-
-def _ranged_model(model: StereoModel, preset: Preset) -> StereoModel:
-    """``model``'s weights under ``preset`` (another range): a shallow copy sharing every parameter."""
-    import copy
-
-    ranged = copy.copy(model)
-    ranged.preset = preset
-    return ranged
 
 
 def train_lrcr(cfg: TrainConfig, progress: bool = True) -> Path:
