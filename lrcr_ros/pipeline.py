@@ -6,7 +6,7 @@ images -> validation -> gray, standardised, resized to the working resolution ->
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -15,7 +15,7 @@ from torch import Tensor
 
 from .errors import InputError
 from .model.coarse import guided_disparity, upsample_coarse_disparity
-from .model.comparative import consistency_error, induced_disparities
+from .model.comparative import consistency_maps, induced_disparities
 from .model.disparity import parabola_subpixel, winner_takes_all
 from .model.postprocess import (PostProcessConfig, filter_disparity, left_right_fill, upsample_disparity,
                                upsample_map)
@@ -239,8 +239,7 @@ class StereoPipeline:
             if pp.subpixel:
                 d_l, d_r = parabola_subpixel(vol_l, d_l), parabola_subpixel(vol_r, d_r)
             timings["wta"] = _ms(t)
-            i_l, i_r = induced_disparities(d_l, d_r)
-            errors = consistency_error(d_l, i_l), consistency_error(d_r, i_r)
+            errors = consistency_maps(d_l, d_r)
             return [self._lr_fill(d_l, d_r, *errors, guides, right_view, timings)], 0 if self.is_learned else 1
         c_l, c_r = self.model.lrcr_volumes(vol_l, vol_r)
         if self.model.coarse is not None:
@@ -248,8 +247,7 @@ class StereoPipeline:
         t = time.perf_counter()
         if steps == 0:  # the coarse input volume's winners, through the same fine read-out
             d_l, d_r = winner_takes_all(c_l), winner_takes_all(c_r)
-            i_l, i_r = induced_disparities(d_l, d_r)
-            coarse_steps = [(d_l, d_r, consistency_error(d_l, i_l), consistency_error(d_r, i_r), None, None)]
+            coarse_steps = [(d_l, d_r, *consistency_maps(d_l, d_r), None, None)]
             steps_run = 0
         else:
             context = self.model.lrcr_context(features) if features is not None else (None, None)
@@ -269,7 +267,7 @@ class StereoPipeline:
                 d_l = parabola_subpixel(cost_l, winner_takes_all(cost_l))
                 d_r = parabola_subpixel(cost_r, winner_takes_all(cost_r))
             results.append(self._lr_fill(d_l, d_r, a_l, a_r, guides, right_view, timings))
-        timings["fine_read_out"] = _ms(t) - timings.get("lr_fill", 0.0)
+        timings["fine_read_out"] = round(_ms(t) - timings.get("lr_fill", 0.0), 2)
         return results, steps_run
 
     def _fine_read_out(self, vol_l: Tensor, vol_r: Tensor, d_l: Tensor, d_r: Tensor, a_l: Tensor, a_r: Tensor

@@ -21,6 +21,12 @@ def consistency_error(disp: Tensor, induced: Tensor) -> Tensor:
     return 1.0 - torch.exp(-(disp - induced).abs())
 
 
+def consistency_maps(disp_left: Tensor, disp_right: Tensor) -> tuple[Tensor, Tensor]:
+    """Both views' :func:`consistency_error` maps against the other view's disparity warped in."""
+    i_l, i_r = induced_disparities(disp_left, disp_right)
+    return consistency_error(disp_left, i_l), consistency_error(disp_right, i_r)
+
+
 COMPARATIVE_INITS = ("random", "consistency")
 
 

@@ -1,17 +1,16 @@
 """The Left-Right Comparative Recurrent model over a pair of cost volumes."""
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import ClassVar
-
-import time
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ..settings import Settings
-from .comparative import ComparativeBranch, consistency_error, induced_disparities
+from .comparative import ComparativeBranch, consistency_maps, induced_disparities
 from .convlstm import State, StackedConvLSTM
 from .disparity import local_soft_argmin, soft_argmin
 
@@ -225,10 +224,9 @@ class LRCR(nn.Module):
         """Error maps of a step for the configured variant (learned, |D - D'|-based, or none)."""
         if not self.cfg.has_error_maps:
             return torch.zeros_like(d_l), torch.zeros_like(d_r)
-        i_l, i_r = induced_disparities(d_l, d_r)
         if self.cfg.variant == "wo_atten":
-            return consistency_error(d_l, i_l), consistency_error(d_r, i_r)
-        return self._compare(d_l, d_r, i_l, i_r)
+            return consistency_maps(d_l, d_r)
+        return self._compare(d_l, d_r, *induced_disparities(d_l, d_r))
 
     def forward(self, cost_left: Tensor, cost_right: Tensor, steps: int | None = None,
                 early_exit: float | None = None, keep_costs: bool = True,
@@ -290,7 +288,5 @@ class LRCR(nn.Module):
                 break
         if not cfg.has_error_maps:
             # nothing is fed back, but the published attention still says where the views disagree
-            i_l, i_r = induced_disparities(out.disp_left[-1], out.disp_right[-1])
-            out.attention_left[-1] = consistency_error(out.disp_left[-1], i_l)
-            out.attention_right[-1] = consistency_error(out.disp_right[-1], i_r)
+            out.attention_left[-1], out.attention_right[-1] = consistency_maps(out.disp_left[-1], out.disp_right[-1])
         return out
