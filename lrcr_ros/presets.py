@@ -97,6 +97,10 @@ class Preset:
             raise InputError(f"max_disparity must be in {lo}..{hi}, got {d}")
         return replace(self, max_disparity=d)
 
+    def for_range(self, max_disparity: int) -> "Preset":
+        """This preset at ``max_disparity`` where it takes any range, else unchanged (it runs at its own)."""
+        return self.with_max_disparity(max_disparity) if self.any_range else self
+
     @property
     def num_disparities(self) -> int:
         """Disparity levels at the working resolution: ``ceil(max_disparity * scale)``."""

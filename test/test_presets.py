@@ -41,6 +41,8 @@ def test_range_changes_only_where_a_preset_takes_any_range() -> None:
     with pytest.raises(InputError, match="cannot change range"):
         resolve_model("lrcr_full").with_max_disparity(128)
     assert resolve_model("paper_kitti").with_max_disparity(228).max_disparity == 228  # its own range: unchanged
+    assert resolve_model("fast").for_range(200).max_disparity == 200
+    assert resolve_model("lrcr_full").for_range(200).max_disparity == 64  # a fixed range stays its own
     lo, hi = RANGE_LIMITS
     for bad in (lo - 1, hi + 1):
         with pytest.raises(InputError, match=f"{lo}..{hi}"):

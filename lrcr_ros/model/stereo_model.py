@@ -109,8 +109,14 @@ class StereoModel(nn.Module):
     def volumes(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
         """(B, 1, h, w) standardised images -> both views' (B, D, h, w) cost volumes (one feature pass a view),
         aggregated when the preset asks for it."""
-        vol_l, vol_r = self.volumes_from_features(self.features(left, right))
-        return self.aggregate(vol_l, vol_r, left, right)
+        vol_l, vol_r, _ = self.volumes_and_features(left, right)
+        return vol_l, vol_r
+
+    def volumes_and_features(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`volumes`, and the features they were computed from (left views, then right views)."""
+        feats = self.features(left, right)
+        vol_l, vol_r = self.volumes_from_features(feats)
+        return (*self.aggregate(vol_l, vol_r, left, right), feats)
 
     def features(self, left: Tensor, right: Tensor) -> Tensor:
         """Features of the left then the right images, stacked on dim 0.

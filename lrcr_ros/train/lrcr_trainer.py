@@ -168,19 +168,16 @@ def volume_set(model: StereoModel, cfg: TrainConfig, preset: Preset, n: int, dat
 def real_pair_set(model: StereoModel, preset: Preset, spec: dict) -> VolumeSet | None:
     """The volumes of ``spec``'s real pairs, each at its own range, every pair ``repeats`` times (None if no
     pairs are configured)."""
-    from ..data.pairs import PairFolder
-
     if not spec:
         return None
-    root = Path(str(spec.get("root", "")))
-    if not root.is_dir():
-        raise InputError(f"data.real_pairs root {root} does not exist")
-    folder = PairFolder(root, list(spec.get("names") or []) or None)
+    folder = pair_folder(spec)
+    if folder is None:
+        raise InputError(f"data.real_pairs root {spec.get('root')} does not exist")
     repeats = int(spec.get("repeats", 1))
     items = []
     for i in range(len(folder)):
         sample = folder[i]
-        ranged = preset.with_max_disparity(int(sample.max_disparity)) if preset.any_range else preset
+        ranged = preset.for_range(int(sample.max_disparity))
         items += volumes_of(model.at_range(ranged), [sample], 0.0, np.random.default_rng(0)) * repeats
     return VolumeSet(items)
 
@@ -223,19 +220,25 @@ def real_validation(model: StereoModel, preset: Preset, steps: int) -> dict[str,
     return disparity_metrics(result.disparity, gt, np.isfinite(gt))
 
 
-def validation_folder(cfg: TrainConfig):
-    """The :class:`PairFolder` of ``cfg.validation_pairs``, or None (not configured, or its root is absent)."""
+def pair_folder(spec: dict):
+    """The :class:`PairFolder` of a ``{root, names}`` setting (all its pairs without names), or None when the
+    root does not exist."""
     from ..data.pairs import PairFolder
 
+    root = Path(str(spec.get("root", "")))
+    return PairFolder(root, list(spec.get("names") or []) or None) if root.is_dir() else None
+
+
+def validation_folder(cfg: TrainConfig):
+    """The :class:`PairFolder` of ``cfg.validation_pairs``, or None (not configured, or its root is absent)."""
     spec = cfg.validation_pairs or {}
     if not spec:
         return None
-    root = Path(str(spec.get("root", "")))
-    if not root.is_dir():
-        print(f"warning: validation_pairs root {root} does not exist; no checkpoint is chosen on real pairs",
-              flush=True)
-        return None
-    return PairFolder(root, list(spec.get("names") or []) or None)
+    folder = pair_folder(spec)
+    if folder is None:
+        print(f"warning: validation_pairs root {spec.get('root')} does not exist; no checkpoint is chosen on "
+              "real pairs", flush=True)
+    return folder
 
 
 def pairs_validation(model: StereoModel, preset: Preset, steps: int, folder) -> float:
@@ -249,7 +252,7 @@ def pairs_validation(model: StereoModel, preset: Preset, steps: int, folder) -> 
     per_domain: dict[str, list[float]] = {}
     for i in range(len(folder)):
         sample = folder[i]
-        ranged = preset.with_max_disparity(int(sample.max_disparity)) if preset.any_range else preset
+        ranged = preset.for_range(int(sample.max_disparity))
         pipe = StereoPipeline(ranged, model.at_range(ranged), device=str(next(model.parameters()).device))
         pipe.set_steps(steps)
         pipe.early_exit = None

@@ -114,9 +114,8 @@ def volumes_of(model: StereoModel, samples: list[StereoSample], jitter: float, r
     device = next(model.cost_net.parameters()).device
     tl = torch.from_numpy(np.stack([p[0] for p in prepared]))[:, None].to(device)
     tr = torch.from_numpy(np.stack([p[1] for p in prepared]))[:, None].to(device)
-    feats = model.features(tl, tr)
-    vol_l, vol_r = model.volumes_from_features(feats)
-    vol_l, vol_r = model.lrcr_volumes(*model.aggregate(vol_l, vol_r, tl, tr))
+    vol_l, vol_r, feats = model.volumes_and_features(tl, tr)
+    vol_l, vol_r = model.lrcr_volumes(vol_l, vol_r)
     ctx_l, ctx_r = model.lrcr_context(feats)
     context = (lambda i: ()) if ctx_l is None else (lambda i: (ctx_l[i].half().cpu(), ctx_r[i].half().cpu()))
     return [(vol_l[i].half().cpu(), vol_r[i].half().cpu(), *prepared[i][2], *context(i)) for i in range(len(samples))]
