@@ -17,6 +17,7 @@ from .errors import InputError
 from .model.coarse import guided_disparity, upsample_coarse_disparity
 from .model.comparative import consistency_maps, induced_disparities
 from .model.disparity import parabola_subpixel, winner_takes_all
+from .model.full_res_step import full_res_subpixel
 from .model.postprocess import (PostProcessConfig, filter_disparity, left_right_fill, upsample_disparity,
                                upsample_map)
 from .model.stereo_model import StereoModel, load_stereo_model
@@ -247,12 +248,13 @@ class StereoPipeline:
         raw_steps, steps_run = self._disparity_steps(vol_l, vol_r, self.steps if steps is None else int(steps),
                                                      keep_steps, work_guides, right_view, timings, feats)
         t = time.perf_counter()
-        kept = [StepResult(*self._finish(s, size, guides, True)) for s in raw_steps] if keep_steps else []
+        kept = ([StepResult(*self._finish(s, size, guides, True, timings if i == len(raw_steps) - 1 else None))
+                 for i, s in enumerate(raw_steps)] if keep_steps else [])
         if kept:
             last = kept[-1]
             disp, disp_r, att, att_r = last.disparity, last.disparity_right, last.attention, last.attention_right
         else:
-            disp, disp_r, att, att_r = self._finish(raw_steps[-1], size, guides, right_view)
+            disp, disp_r, att, att_r = self._finish(raw_steps[-1], size, guides, right_view, timings)
         timings["postprocess"] = _ms(t)
         timings["total"] = _ms(t0)
         return StereoResult(disp, disp_r if right_view else None, att, att_r if right_view else None, kept,
@@ -333,18 +335,33 @@ class StereoPipeline:
         return fill_l, fill_r, a_l, a_r
 
     def _finish(self, step: tuple[Tensor, ...], size: tuple[int, int], guides: tuple[np.ndarray, np.ndarray],
-                right_view: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Upsample to the input size, then median / bilateral (each view guided by its own image)."""
+                right_view: bool, timings: dict[str, float] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Upsample to the input size, the full-resolution step when on, then median / bilateral (each view
+        guided by its own image)."""
         d_l, d_r, a_l, a_r = step
-        disp = upsample_disparity(d_l, size)[0, 0].cpu().numpy()
+        disp = self._full_res(upsample_disparity(d_l, size)[0, 0].cpu().numpy(), guides, "left", timings)
         att = upsample_map(a_l, size)[0, 0].clamp(0, 1).cpu().numpy()
         disp = filter_disparity(disp, guides[0], self.postprocess)
         if not right_view:
             return disp, None, att, None  # type: ignore[return-value]
-        disp_r = upsample_disparity(d_r, size)[0, 0].cpu().numpy()
+        disp_r = self._full_res(upsample_disparity(d_r, size)[0, 0].cpu().numpy(), guides, "right", timings)
         att_r = upsample_map(a_r, size)[0, 0].clamp(0, 1).cpu().numpy()
         disp_r = filter_disparity(disp_r, guides[1], self.postprocess)
         return disp, disp_r, att, att_r
+
+    def _full_res(self, disp: np.ndarray, guides: tuple[np.ndarray, np.ndarray], view: str,
+                  timings: dict[str, float] | None) -> np.ndarray:
+        """The full-resolution sub-pixel step of one view's upsampled disparity, when switched on."""
+        pp = self.postprocess
+        if not pp.full_res_step:
+            return disp
+        t = time.perf_counter()
+        target, source = guides if view == "left" else guides[::-1]
+        out = full_res_subpixel(disp, target, source, pp.full_res_radius, pp.full_res_window, view)
+        if timings is not None:
+            timings["full_res_step"] = round(timings.get("full_res_step", 0.0) + _ms(t), 2)
+        return out
 
 
 def _ms(t0: float) -> float:

@@ -101,7 +101,9 @@ def test_each_checkpoint_embeds_the_preset_its_committed_config_trains(path: Pat
 PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method", "postprocess", "aggregation",
                  "cross_aggregation", "coarse_lrcr", "pad_borders")
 # presets that run another preset's weights at another working resolution (the LRCR takes any range and scale)
-SHARED_WEIGHTS = {"fast": ("default", {"scale": 0.25})}
+SHARED_WEIGHTS = {"fast": ("default", {"scale": 0.25, "postprocess": {**resolve_model("default").postprocess,
+                                                                      "full_res_step": True, "full_res_radius": 4,
+                                                                      "full_res_window": 4}})}
 
 
 def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():

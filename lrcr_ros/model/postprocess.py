@@ -26,6 +26,9 @@ class PostProcessConfig(Settings):
     weighted_median`` the refilled pixels then take the weighted median of their ``(2 fill_radius + 1)^2``
     window, weights falling with the intensity difference (``fill_sigma_intensity``, guide in [0, 1]) and the
     distance (``fill_sigma_space``): the fill follows image edges instead of running straight along the row.
+    ``full_res_step``: after upsampling to the input resolution, each pixel's disparity is corrected by ZNCC
+    matching of the full-resolution images within ``+-full_res_radius`` pixels (:mod:`.full_res_step`), before
+    the median.
     """
 
     SECTION: ClassVar[str] = "post-processing"
@@ -37,6 +40,9 @@ class PostProcessConfig(Settings):
     fill_radius: int = 13
     fill_sigma_intensity: float = 0.05
     fill_sigma_space: float = 13.0
+    full_res_step: bool = False
+    full_res_radius: int = 4
+    full_res_window: int = 4
     median: bool = True
     median_size: int = 5
     bilateral: bool = True
@@ -56,6 +62,8 @@ class PostProcessConfig(Settings):
         if (self.weighted_median_radius < 1 or self.weighted_median_sigma_intensity <= 0
                 or self.weighted_median_sigma_space <= 0):
             raise ValueError("weighted_median_radius must be >= 1 and the weighted-median sigmas > 0")
+        if self.full_res_radius < 1 or self.full_res_window < 1:
+            raise ValueError("full_res_radius and full_res_window must be >= 1")
 
 
 def median_filter(disp: np.ndarray, size: int = 5) -> np.ndarray:

@@ -1,0 +1,119 @@
+"""The full-resolution sub-pixel step: an upsampled disparity map corrected by matching at the input resolution.
+
+A preset whose costs are computed below the input resolution (``fast``: a quarter) returns disparities whose
+error at the input resolution is a few pixels even where the coarse match is right. This step tries, for every
+pixel, the offsets ``k = -radius .. radius`` (input pixels) around the upsampled disparity ``D``: the other view
+is sampled at ``x -+ (D + k)`` (bilinear), the zero-mean normalised cross-correlation (ZNCC) over a
+``(2 window + 1)^2`` box scores each offset, and a parabola through the best interior offset and its neighbours
+gives the sub-pixel correction. A pixel keeps ``D`` where its best offset is at the end of the search (the
+coarse estimate is off by more than the step can mend) or where a candidate falls outside the other image. ZNCC
+ignores gain and offset between the views. (A flatness gate, keeping ``D`` where the local contrast is low, was
+measured and made the step worse on real pairs.)
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a pinned requirement
+    numba = None
+
+
+def box_mean(image: np.ndarray, window: int) -> np.ndarray:
+    """Mean over the ``(2 window + 1)^2`` box around each pixel (borders reflected)."""
+    size = 2 * window + 1
+    return cv2.boxFilter(image, cv2.CV_32F, (size, size), normalize=True, borderType=cv2.BORDER_REFLECT)
+
+
+def sample_along_rows(image: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """``image`` sampled at ``(x + shift(y, x), y)`` with bilinear interpolation (borders replicated)."""
+    h, w = image.shape
+    xs = np.arange(w, dtype=np.float32)[None, :] + shift.astype(np.float32)
+    ys = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
+    return cv2.remap(image, xs, np.ascontiguousarray(ys), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+class ZnccMatcher:
+    """``1 - ZNCC`` (0 for a perfect match, up to 2) of each pixel's ``(2 window + 1)^2`` box in ``target``
+    against ``source`` sampled at ``x + sign x (disparity + offset)``: the left view's match is at ``x - d`` in
+    the right image (``view="left"``), the right view's at ``x + d`` in the left image."""
+
+    def __init__(self, target: np.ndarray, source: np.ndarray, window: int, view: str = "left") -> None:
+        if view not in ("left", "right"):
+            raise ValueError(f"view must be 'left' or 'right', not {view!r}")
+        self.target = np.ascontiguousarray(target, dtype=np.float32)
+        self.source = np.ascontiguousarray(source, dtype=np.float32)
+        self.window = window
+        self.sign = -1.0 if view == "left" else 1.0
+        h, w = self.target.shape
+        self.grid_x = np.broadcast_to(np.arange(w, dtype=np.float32)[None, :], (h, w))
+        self.grid_y = np.ascontiguousarray(np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)))
+        self.mean_t = box_mean(self.target, window)
+        self.var_t = np.maximum(box_mean(self.target * self.target, window) - self.mean_t * self.mean_t, 0.0)
+
+    def cost(self, disparity: np.ndarray) -> np.ndarray:
+        """(H, W) cost of matching each pixel at its own ``disparity`` (float32, input pixels)."""
+        xs = self.grid_x + np.float32(self.sign) * disparity
+        warped = cv2.remap(self.source, xs, self.grid_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        mean_w = box_mean(warped, self.window)
+        var_w = np.maximum(box_mean(warped * warped, self.window) - mean_w * mean_w, 0.0)
+        cov = box_mean(self.target * warped, self.window) - self.mean_t * mean_w
+        return 1.0 - cov / np.sqrt(np.maximum(self.var_t * var_w, 1e-12))
+
+
+def zncc_costs(target: np.ndarray, source: np.ndarray, disparity: np.ndarray, offsets: np.ndarray, window: int,
+               view: str = "left") -> np.ndarray:
+    """The :class:`ZnccMatcher` cost at the disparity plus each offset: (K, H, W)."""
+    matcher = ZnccMatcher(target, source, window, view)
+    disp = disparity.astype(np.float32)
+    return np.stack([matcher.cost(disp + np.float32(off)) for off in offsets])
+
+
+def full_res_subpixel(disparity: np.ndarray, target: np.ndarray, source: np.ndarray, radius: int = 3,
+                      window: int = 4, view: str = "left") -> np.ndarray:
+    """``disparity`` (H, W, input pixels) of ``target`` corrected by ZNCC matching against ``source`` within
+    ``+-radius`` pixels (see the module docstring). ``target`` / ``source``: gray images of the same size."""
+    if disparity.shape != target.shape or target.shape != source.shape:
+        raise ValueError(f"disparity {disparity.shape}, target {target.shape} and source {source.shape} must have "
+                         "one size")
+    if radius < 1 or window < 1:
+        raise ValueError("radius and window must be >= 1")
+    matcher = ZnccMatcher(target, source, window, view)
+    disp = np.ascontiguousarray(disparity, dtype=np.float32)
+    costs = np.stack([matcher.cost(disp + np.float32(k)) for k in range(-radius, radius + 1)])
+    select = _select_compiled if numba is not None else select_offsets
+    return select(costs, disp, radius, view == "left")
+
+
+def select_offsets(costs: np.ndarray, disparity: np.ndarray, radius: int, left_view: bool) -> np.ndarray:
+    """The corrected disparity from the (2 radius + 1, H, W) costs at offsets -radius..radius: the best interior
+    offset plus a parabola through it and its neighbours (at most half a pixel); the input disparity where the
+    best offset is at an end or a candidate leaves the other image."""
+    k_num, h, w = costs.shape
+    out = np.empty((h, w), np.float32)
+    for y in range(h):
+        for x in range(w):
+            d = disparity[y, x]
+            reach = x - d - radius if left_view else w - 1 - (x + d + radius)
+            best_k = 0
+            best = costs[0, y, x]
+            for k in range(1, k_num):
+                if costs[k, y, x] < best:
+                    best = costs[k, y, x]
+                    best_k = k
+            if reach < 0 or best_k == 0 or best_k == k_num - 1:
+                out[y, x] = d
+                continue
+            lo = costs[best_k - 1, y, x]
+            hi = costs[best_k + 1, y, x]
+            curvature = lo - 2.0 * best + hi
+            delta = 0.5 * (lo - hi) / curvature if curvature > 1e-6 else 0.0
+            out[y, x] = d + (best_k - radius) + min(0.5, max(-0.5, delta))
+    return out
+
+
+# compiled on first use and cached on disk like the SGM kernels (a pinned requirement; the loop runs in plain
+# Python without it, which is correct but slow)
+_select_compiled = numba.njit(fastmath=True, cache=True)(select_offsets) if numba is not None else None
