@@ -74,3 +74,35 @@ def test_refinement_vs_lr_fill_reports_four_variants(tmp_path):
         (v,) = r.values()
         assert set(v["pairs"]) == {"pair1", "pair2"} and 0 <= v["geometric_mean"] <= 100
     assert rows[0] != rows[2]  # the fill changes the output
+
+
+def test_coarse_oracle_reports_every_variant_and_its_steps0_is_the_pipelines(tmp_path):
+    import json
+
+    import numpy as np
+
+    from lrcr_ros.data.pairs import PairFolder
+    from lrcr_ros.eval.pairs import PairsRow
+    from lrcr_ros.pipeline import StereoPipeline
+    from pairs_fixture import write_pair
+
+    for seed in (1, 2):
+        write_pair(tmp_path / f"pair{seed}", seed)
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "coarse_oracle.py"), str(tmp_path)],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = {k: v for line in proc.stdout.splitlines() for k, v in json.loads(line).items()}
+    assert list(rows)[:2] == ["steps=0", "oracle"] and len(rows) == 7
+    # its steps=0 row is what the pipeline itself gives at --steps 0
+    folder = PairFolder(tmp_path)
+    domains = {folder[i].name: folder.domain(i) for i in range(len(folder))}
+    row = PairsRow("steps0")
+    for i in range(len(folder)):
+        s = folder[i]
+        pred = StereoPipeline.from_model("default", max_disparity=int(s.max_disparity), steps=0)(
+            s.left, s.right, right_view=False).disparity
+        row.record(s.name, domains[s.name], pred, s.disparity, s.valid, 0.0)
+    assert rows["steps=0"]["geometric_mean"] == round(row.domain_geometric_mean(domains), 3)
+    # the truth as the coarse disparity helps on these synthetic pairs (without the fill's overwriting)
+    assert rows["oracle radius=0 no fill"]["geometric_mean"] < rows["steps=0 no fill"]["geometric_mean"]
+    assert np.isfinite([v["geometric_mean"] for v in rows.values()]).all()
