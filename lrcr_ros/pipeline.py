@@ -358,7 +358,8 @@ class StereoPipeline:
             return disp
         t = time.perf_counter()
         target, source = guides if view == "left" else guides[::-1]
-        out = full_res_subpixel(disp, target, source, pp.full_res_radius, pp.full_res_window, view)
+        out = full_res_subpixel(disp, target, source, pp.full_res_radius, pp.full_res_window, view,
+                                pp.full_res_p1, pp.full_res_p2, pp.full_res_gradient_scale)
         if timings is not None:
             timings["full_res_step"] = round(timings.get("full_res_step", 0.0) + _ms(t), 2)
         return out

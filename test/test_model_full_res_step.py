@@ -74,6 +74,20 @@ def test_pixels_it_cannot_mend_keep_their_disparity() -> None:
     assert not np.array_equal(out[8:-8, 24:-8], near_edge[8:-8, 24:-8])
 
 
+def test_semi_global_aggregation_of_the_offsets_removes_isolated_wrong_minima() -> None:
+    """Noise in the right image gives a small ZNCC window wrong minima; aggregating the offsets' costs over the
+    image (p2 > 0) brings most of those pixels back to the true shift."""
+    true_d = 8.3
+    left, right = shifted_pair(true_d, 80, 200)
+    right = right + np.random.default_rng(7).normal(0.0, 0.08, right.shape).astype(np.float32)
+    start = np.full(left.shape, true_d + 1.6, np.float32)
+    plain = full_res_subpixel(start, left, right, radius=4, window=1)
+    aggregated = full_res_subpixel(start, left, right, radius=4, window=1, p1=0.4, p2=4.0)
+    bad_plain = float(np.mean(np.abs(interior(plain) - true_d) > 0.5))
+    bad_aggregated = float(np.mean(np.abs(interior(aggregated) - true_d) > 0.5))
+    assert bad_plain > 0.05 and bad_aggregated < 0.5 * bad_plain, (bad_plain, bad_aggregated)
+
+
 def test_the_compiled_selection_matches_its_plain_python_source() -> None:
     if full_res_step._select_compiled is None:
         pytest.skip("numba is not installed")
@@ -98,8 +112,12 @@ def test_bad_arguments_are_one_clear_error() -> None:
         full_res_subpixel(np.zeros_like(img), img, img, radius=0)
     with pytest.raises(ValueError, match="view must be"):
         full_res_subpixel(np.zeros_like(img), img, img, view="up")
+    with pytest.raises(ValueError, match="p1, p2"):
+        full_res_subpixel(np.zeros_like(img), img, img, p2=-1.0)
     with pytest.raises(ValueError, match="full_res_radius"):
         PostProcessConfig(full_res_radius=0)
+    with pytest.raises(ValueError, match="full_res_p1"):
+        PostProcessConfig(full_res_p1=-0.1)
 
 
 def test_the_fast_preset_runs_the_step_and_it_sharpens_a_sub_pixel_shift() -> None:

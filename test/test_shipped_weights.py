@@ -103,7 +103,8 @@ PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method"
 # presets that run another preset's weights at another working resolution (the LRCR takes any range and scale)
 SHARED_WEIGHTS = {"fast": ("default", {"scale": 0.25, "postprocess": {**resolve_model("default").postprocess,
                                                                       "full_res_step": True, "full_res_radius": 4,
-                                                                      "full_res_window": 4}})}
+                                                                      "full_res_window": 4, "full_res_p1": 0.4,
+                                                                      "full_res_p2": 4.0}})}
 
 
 def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():

@@ -9,11 +9,18 @@ gives the sub-pixel correction. A pixel keeps ``D`` where its best offset is at 
 coarse estimate is off by more than the step can mend) or where a candidate falls outside the other image. ZNCC
 ignores gain and offset between the views. (A flatness gate, keeping ``D`` where the local contrast is low, was
 measured and made the step worse on real pairs.)
+
+With ``p2 > 0`` the (2 radius + 1)-offset costs are first aggregated semi-globally over the image (the four-path
+SGM of :mod:`.sgm`, P2 lowered across image edges): neighbouring pixels then prefer the same offset, which
+suppresses the isolated wrong minima of a small ZNCC window.
 """
 from __future__ import annotations
 
 import cv2
 import numpy as np
+import torch
+
+from .sgm import SGMConfig, sgm_aggregate
 
 try:
     import numba
@@ -71,18 +78,35 @@ def zncc_costs(target: np.ndarray, source: np.ndarray, disparity: np.ndarray, of
     return np.stack([matcher.cost(disp + np.float32(off)) for off in offsets])
 
 
+def aggregate_offsets(costs: np.ndarray, guide: np.ndarray, p1: float, p2: float, gradient_scale: float
+                      ) -> np.ndarray:
+    """Four-path semi-global aggregation of (K, H, W) offset costs, guided by ``guide`` (H, W; standardised
+    inside, so ``gradient_scale`` is in units of its standard deviation)."""
+    g = guide.astype(np.float32)
+    g = (g - float(g.mean())) / max(float(g.std()), 1e-6)
+    cfg = SGMConfig(enabled=True, p1=p1, p2=p2, gradient_scale=gradient_scale)
+    agg = sgm_aggregate(torch.from_numpy(costs)[None], cfg, torch.from_numpy(g)[None, None])
+    return np.ascontiguousarray(agg[0].numpy())
+
+
 def full_res_subpixel(disparity: np.ndarray, target: np.ndarray, source: np.ndarray, radius: int = 3,
-                      window: int = 4, view: str = "left") -> np.ndarray:
+                      window: int = 4, view: str = "left", p1: float = 0.0, p2: float = 0.0,
+                      gradient_scale: float = 0.25) -> np.ndarray:
     """``disparity`` (H, W, input pixels) of ``target`` corrected by ZNCC matching against ``source`` within
-    ``+-radius`` pixels (see the module docstring). ``target`` / ``source``: gray images of the same size."""
+    ``+-radius`` pixels, the offset costs aggregated semi-globally when ``p2 > 0`` (see the module docstring).
+    ``target`` / ``source``: gray images of the same size."""
     if disparity.shape != target.shape or target.shape != source.shape:
         raise ValueError(f"disparity {disparity.shape}, target {target.shape} and source {source.shape} must have "
                          "one size")
     if radius < 1 or window < 1:
         raise ValueError("radius and window must be >= 1")
+    if p1 < 0 or p2 < 0 or gradient_scale < 0:
+        raise ValueError("p1, p2 and gradient_scale must be >= 0")
     matcher = ZnccMatcher(target, source, window, view)
     disp = np.ascontiguousarray(disparity, dtype=np.float32)
     costs = np.stack([matcher.cost(disp + np.float32(k)) for k in range(-radius, radius + 1)])
+    if p2 > 0:
+        costs = aggregate_offsets(costs, target, p1, p2, gradient_scale)
     select = _select_compiled if numba is not None else select_offsets
     return select(costs, disp, radius, view == "left")
 

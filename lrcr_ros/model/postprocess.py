@@ -28,7 +28,7 @@ class PostProcessConfig(Settings):
     distance (``fill_sigma_space``): the fill follows image edges instead of running straight along the row.
     ``full_res_step``: after upsampling to the input resolution, each pixel's disparity is corrected by ZNCC
     matching of the full-resolution images within ``+-full_res_radius`` pixels (:mod:`.full_res_step`), before
-    the median.
+    the median; with ``full_res_p2 > 0`` the offsets' costs are aggregated semi-globally first.
     """
 
     SECTION: ClassVar[str] = "post-processing"
@@ -43,6 +43,9 @@ class PostProcessConfig(Settings):
     full_res_step: bool = False
     full_res_radius: int = 4
     full_res_window: int = 4
+    full_res_p1: float = 0.0
+    full_res_p2: float = 0.0
+    full_res_gradient_scale: float = 0.25
     median: bool = True
     median_size: int = 5
     bilateral: bool = True
@@ -64,6 +67,8 @@ class PostProcessConfig(Settings):
             raise ValueError("weighted_median_radius must be >= 1 and the weighted-median sigmas > 0")
         if self.full_res_radius < 1 or self.full_res_window < 1:
             raise ValueError("full_res_radius and full_res_window must be >= 1")
+        if self.full_res_p1 < 0 or self.full_res_p2 < 0 or self.full_res_gradient_scale < 0:
+            raise ValueError("full_res_p1, full_res_p2 and full_res_gradient_scale must be >= 0")
 
 
 def median_filter(disp: np.ndarray, size: int = 5) -> np.ndarray:
