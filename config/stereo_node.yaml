@@ -34,6 +34,7 @@
     #   lr_check: false
     #   lr_threshold: 1.0
     #   lr_fill: background       # or weighted_median
+    #   full_res_step: false      # true in fast
     #   median: true
     #   bilateral: true
     #   weighted_median: false

@@ -232,6 +232,11 @@ def test_param_specs_check_ranges_and_choices():
     assert live["steps"].check(0) is None and live["steps"].check(-1) is not None  # 0: the refinement skipped
     assert specs["max_disparity"].check(256) is None and specs["max_disparity"].check(300) is not None
     assert live["postprocess.median"].default is False
+    assert live["postprocess.full_res_step"].default is False and live["postprocess.full_res_step"].live
+    from lrcr_ros.presets import resolve_model
+
+    fast = {s.name: s for s in live_params(5, PostProcessConfig.from_dict(resolve_model("fast").postprocess).to_dict())}
+    assert fast["postprocess.full_res_step"].default is True
     assert live["postprocess.lr_check"].default is True and live["postprocess.lr_threshold"].default == 2.0
     assert live["postprocess.lr_threshold"].check(0.0) is not None
     assert live["postprocess.lr_fill"].default == "background"
