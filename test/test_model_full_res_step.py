@@ -88,6 +88,20 @@ def test_semi_global_aggregation_of_the_offsets_removes_isolated_wrong_minima() 
     assert bad_plain > 0.05 and bad_aggregated < 0.5 * bad_plain, (bad_plain, bad_aggregated)
 
 
+def test_the_compiled_costs_match_the_opencv_reference() -> None:
+    if full_res_step._zncc_compiled is None:
+        pytest.skip("numba is not installed")
+    left, right = shifted_pair(5.5, 40, 90)
+    disp = (np.random.default_rng(2).random(left.shape) * 4 + 3).astype(np.float32)
+    offsets = np.arange(-2, 3, dtype=np.float32)
+    matcher = full_res_step.ZnccMatcher(left, right, 3, "left")
+    expected = np.stack([matcher.cost(disp + off) for off in offsets])
+    assert np.allclose(zncc_costs(left, right, disp, offsets, 3, "left"), expected, atol=2e-3)
+    matcher = full_res_step.ZnccMatcher(right, left, 2, "right")
+    expected = np.stack([matcher.cost(disp + off) for off in offsets])
+    assert np.allclose(zncc_costs(right, left, disp, offsets, 2, "right"), expected, atol=2e-3)
+
+
 def test_the_compiled_selection_matches_its_plain_python_source() -> None:
     if full_res_step._select_compiled is None:
         pytest.skip("numba is not installed")

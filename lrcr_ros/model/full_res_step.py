@@ -29,9 +29,9 @@ except ImportError:  # pragma: no cover - numba is a pinned requirement
 
 
 def box_mean(image: np.ndarray, window: int) -> np.ndarray:
-    """Mean over the ``(2 window + 1)^2`` box around each pixel (borders reflected)."""
+    """Mean over the ``(2 window + 1)^2`` box around each pixel (borders replicated)."""
     size = 2 * window + 1
-    return cv2.boxFilter(image, cv2.CV_32F, (size, size), normalize=True, borderType=cv2.BORDER_REFLECT)
+    return cv2.boxFilter(image, cv2.CV_32F, (size, size), normalize=True, borderType=cv2.BORDER_REPLICATE)
 
 
 def sample_along_rows(image: np.ndarray, shift: np.ndarray) -> np.ndarray:
@@ -45,15 +45,14 @@ def sample_along_rows(image: np.ndarray, shift: np.ndarray) -> np.ndarray:
 class ZnccMatcher:
     """``1 - ZNCC`` (0 for a perfect match, up to 2) of each pixel's ``(2 window + 1)^2`` box in ``target``
     against ``source`` sampled at ``x + sign x (disparity + offset)``: the left view's match is at ``x - d`` in
-    the right image (``view="left"``), the right view's at ``x + d`` in the left image."""
+    the right image (``view="left"``), the right view's at ``x + d`` in the left image. OpenCV, one offset at a
+    time: the reference of the compiled :func:`zncc_costs` and its path without numba."""
 
     def __init__(self, target: np.ndarray, source: np.ndarray, window: int, view: str = "left") -> None:
-        if view not in ("left", "right"):
-            raise ValueError(f"view must be 'left' or 'right', not {view!r}")
         self.target = np.ascontiguousarray(target, dtype=np.float32)
         self.source = np.ascontiguousarray(source, dtype=np.float32)
         self.window = window
-        self.sign = -1.0 if view == "left" else 1.0
+        self.sign = view_sign(view)
         h, w = self.target.shape
         self.grid_x = np.broadcast_to(np.arange(w, dtype=np.float32)[None, :], (h, w))
         self.grid_y = np.ascontiguousarray(np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)))
@@ -70,12 +69,86 @@ class ZnccMatcher:
         return 1.0 - cov / np.sqrt(np.maximum(self.var_t * var_w, 1e-12))
 
 
+def view_sign(view: str) -> float:
+    """-1 for the left view (its match is at x - d), +1 for the right view (x + d)."""
+    if view not in ("left", "right"):
+        raise ValueError(f"view must be 'left' or 'right', not {view!r}")
+    return -1.0 if view == "left" else 1.0
+
+
 def zncc_costs(target: np.ndarray, source: np.ndarray, disparity: np.ndarray, offsets: np.ndarray, window: int,
                view: str = "left") -> np.ndarray:
-    """The :class:`ZnccMatcher` cost at the disparity plus each offset: (K, H, W)."""
-    matcher = ZnccMatcher(target, source, window, view)
-    disp = disparity.astype(np.float32)
-    return np.stack([matcher.cost(disp + np.float32(off)) for off in offsets])
+    """The :class:`ZnccMatcher` cost at the disparity plus each offset: (K, H, W); compiled (all offsets in
+    one parallel pass) where numba is installed."""
+    t = np.ascontiguousarray(target, dtype=np.float32)
+    disp = np.ascontiguousarray(disparity, dtype=np.float32)
+    offs = np.ascontiguousarray(offsets, dtype=np.float32)
+    if _zncc_compiled is not None:
+        mean_t = box_mean(t, window)
+        var_t = np.maximum(box_mean(t * t, window) - mean_t * mean_t, 0.0)
+        return _zncc_compiled(t, np.ascontiguousarray(source, dtype=np.float32), disp, offs, window,
+                              np.float32(view_sign(view)), mean_t, var_t)
+    matcher = ZnccMatcher(t, source, window, view)
+    return np.stack([matcher.cost(disp + off) for off in offs])
+
+
+def _box_mean_replicated(a, window, out):  # pragma: no cover - runs compiled
+    """``out`` = mean of ``a`` over the (2 window + 1)^2 box, borders replicated (as :func:`box_mean`); running
+    sums in float64 (float32 ones drift into the variance of flat regions)."""
+    h, w = a.shape
+    rows = np.empty((h, w), np.float64)
+    for y in range(h):
+        acc = 0.0
+        for i in range(-window, window + 1):
+            acc += a[y, min(max(i, 0), w - 1)]
+        for x in range(w):
+            rows[y, x] = acc
+            acc += a[y, min(x + window + 1, w - 1)] - a[y, max(x - window, 0)]
+    area = (2 * window + 1) ** 2
+    for x in range(w):
+        acc = 0.0
+        for i in range(-window, window + 1):
+            acc += rows[min(max(i, 0), h - 1), x]
+        for y in range(h):
+            out[y, x] = acc / area
+            acc += rows[min(y + window + 1, h - 1), x] - rows[max(y - window, 0), x]
+
+
+def _zncc_offsets(target, source, disparity, offsets, window, sign, mean_t, var_t):  # pragma: no cover
+    """:meth:`ZnccMatcher.cost` for every offset, in parallel over the offsets (runs compiled)."""
+    h, w = target.shape
+    out = np.empty((offsets.shape[0], h, w), np.float32)
+    for k in numba.prange(offsets.shape[0]):
+        warped = np.empty((h, w), np.float32)
+        squared = np.empty((h, w), np.float32)
+        product = np.empty((h, w), np.float32)
+        for y in range(h):
+            for x in range(w):
+                xs = x + sign * (disparity[y, x] + offsets[k])
+                if xs <= 0.0:
+                    v = source[y, 0]
+                elif xs >= w - 1:
+                    v = source[y, w - 1]
+                else:
+                    x0 = int(xs)
+                    frac = xs - x0
+                    v = source[y, x0] * (1.0 - frac) + source[y, x0 + 1] * frac
+                warped[y, x] = v
+                squared[y, x] = v * v
+                product[y, x] = v * target[y, x]
+        mean_w = np.empty((h, w), np.float32)
+        mean_sq = np.empty((h, w), np.float32)
+        mean_tw = np.empty((h, w), np.float32)
+        _box_mean_compiled(warped, window, mean_w)
+        _box_mean_compiled(squared, window, mean_sq)
+        _box_mean_compiled(product, window, mean_tw)
+        for y in range(h):
+            for x in range(w):
+                m = mean_w[y, x]
+                var_w = max(mean_sq[y, x] - m * m, 0.0)
+                cov = mean_tw[y, x] - mean_t[y, x] * m
+                out[k, y, x] = 1.0 - cov / np.sqrt(max(var_t[y, x] * var_w, 1e-12))
+    return out
 
 
 def aggregate_offsets(costs: np.ndarray, guide: np.ndarray, p1: float, p2: float, gradient_scale: float
@@ -102,13 +175,13 @@ def full_res_subpixel(disparity: np.ndarray, target: np.ndarray, source: np.ndar
         raise ValueError("radius and window must be >= 1")
     if p1 < 0 or p2 < 0 or gradient_scale < 0:
         raise ValueError("p1, p2 and gradient_scale must be >= 0")
-    matcher = ZnccMatcher(target, source, window, view)
+    sign = view_sign(view)
     disp = np.ascontiguousarray(disparity, dtype=np.float32)
-    costs = np.stack([matcher.cost(disp + np.float32(k)) for k in range(-radius, radius + 1)])
+    costs = zncc_costs(target, source, disp, np.arange(-radius, radius + 1, dtype=np.float32), window, view)
     if p2 > 0:
         costs = aggregate_offsets(costs, target, p1, p2, gradient_scale)
     select = _select_compiled if numba is not None else select_offsets
-    return select(costs, disp, radius, view == "left")
+    return select(costs, disp, radius, sign < 0)
 
 
 def select_offsets(costs: np.ndarray, disparity: np.ndarray, radius: int, left_view: bool) -> np.ndarray:
@@ -138,6 +211,11 @@ def select_offsets(costs: np.ndarray, disparity: np.ndarray, radius: int, left_v
     return out
 
 
-# compiled on first use and cached on disk like the SGM kernels (a pinned requirement; the loop runs in plain
-# Python without it, which is correct but slow)
-_select_compiled = numba.njit(fastmath=True, cache=True)(select_offsets) if numba is not None else None
+# compiled on first use and cached on disk like the SGM kernels (numba is a pinned requirement; without it the
+# costs take OpenCV's path and the selection runs in plain Python, which is correct but slow)
+if numba is not None:
+    _box_mean_compiled = numba.njit(fastmath=True, cache=True)(_box_mean_replicated)
+    _zncc_compiled = numba.njit(parallel=True, fastmath=True, cache=True)(_zncc_offsets)
+    _select_compiled = numba.njit(fastmath=True, cache=True)(select_offsets)
+else:  # pragma: no cover
+    _zncc_compiled = _select_compiled = None
