@@ -118,6 +118,18 @@ def test_the_compiled_selection_matches_its_plain_python_source() -> None:
     assert out[0, 4] == pytest.approx(0.25 + 1.0 + 0.5 * (0.5 - 0.3) / (0.5 - 0.2 + 0.3))
 
 
+def test_holes_stay_holes_and_do_not_disturb_their_neighbours() -> None:
+    true_d = 10.3
+    left, right = shifted_pair(true_d)
+    start = np.full(left.shape, true_d + 1.2, np.float32)
+    start[30, 80] = np.nan
+    start[31, 81] = np.inf
+    out = full_res_subpixel(start, left, right, radius=3, window=4)
+    assert np.isnan(out[30, 80]) and not np.isfinite(out[31, 81])
+    finite = np.isfinite(start)
+    assert np.median(np.abs(out[finite] - true_d)[::7]) < 0.1
+
+
 def test_bad_arguments_are_one_clear_error() -> None:
     img = textured(16, 32)
     with pytest.raises(ValueError, match="one size"):

@@ -125,14 +125,14 @@ def _zncc_offsets(target, source, disparity, offsets, window, sign, mean_t, var_
         for y in range(h):
             for x in range(w):
                 xs = x + sign * (disparity[y, x] + offsets[k])
-                if xs <= 0.0:
-                    v = source[y, 0]
-                elif xs >= w - 1:
+                if xs >= w - 1:
                     v = source[y, w - 1]
-                else:
+                elif xs > 0.0:
                     x0 = int(xs)
                     frac = xs - x0
                     v = source[y, x0] * (1.0 - frac) + source[y, x0 + 1] * frac
+                else:  # left of the image, or not a number (a hole): the border, never an index from NaN
+                    v = source[y, 0]
                 warped[y, x] = v
                 squared[y, x] = v * v
                 product[y, x] = v * target[y, x]
