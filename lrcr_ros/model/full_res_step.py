@@ -193,6 +193,9 @@ def select_offsets(costs: np.ndarray, disparity: np.ndarray, radius: int, left_v
     for y in range(h):
         for x in range(w):
             d = disparity[y, x]
+            if not np.isfinite(d):  # a hole stays a hole
+                out[y, x] = d
+                continue
             reach = x - d - radius if left_view else w - 1 - (x + d + radius)
             best_k = 0
             best = costs[0, y, x]
@@ -213,9 +216,11 @@ def select_offsets(costs: np.ndarray, disparity: np.ndarray, radius: int, left_v
 
 # compiled on first use and cached on disk like the SGM kernels (numba is a pinned requirement; without it the
 # costs take OpenCV's path and the selection runs in plain Python, which is correct but slow)
+# fast-math without its no-NaN / no-inf assumptions: a hole's NaN must compare as NaN, never become an index
+_FAST_BUT_NAN_SAFE = {"nsz", "arcp", "contract", "afn", "reassoc"}
 if numba is not None:
-    _box_mean_compiled = numba.njit(fastmath=True, cache=True)(_box_mean_replicated)
-    _zncc_compiled = numba.njit(parallel=True, fastmath=True, cache=True)(_zncc_offsets)
-    _select_compiled = numba.njit(fastmath=True, cache=True)(select_offsets)
+    _box_mean_compiled = numba.njit(fastmath=_FAST_BUT_NAN_SAFE, cache=True)(_box_mean_replicated)
+    _zncc_compiled = numba.njit(parallel=True, fastmath=_FAST_BUT_NAN_SAFE, cache=True)(_zncc_offsets)
+    _select_compiled = numba.njit(fastmath=_FAST_BUT_NAN_SAFE, cache=True)(select_offsets)
 else:  # pragma: no cover
     _zncc_compiled = _select_compiled = None
