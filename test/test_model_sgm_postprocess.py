@@ -85,6 +85,27 @@ def test_weighted_median_by_hand():
     assert weighted_median_fill(disp, np.zeros_like(mask), flat, 1, 0.5, 100.0).tolist() == disp.tolist()
 
 
+def test_the_compiled_weighted_median_is_the_sorting_reference():
+    """The weighted quickselect (lrcr_ros/model/weighted_median.py) gives exactly the torch reference's values,
+    ties included; the reference hand-checked above runs both."""
+    from lrcr_ros.model import weighted_median
+    from lrcr_ros.model.postprocess import weighted_median_fill_torch
+
+    if weighted_median._compiled is None:
+        pytest.skip("numba is not installed")
+    rng = np.random.default_rng(4)
+    disp = (rng.random((40, 60)) * 30).astype(np.float32)
+    disp[:, 30:] = np.round(disp[:, 30:] / 4)  # many equal values
+    guide = rng.random((40, 60)).astype(np.float32)
+    mask = rng.random((40, 60)) < 0.3
+    for radius, s_int, s_space in ((1, 0.5, 1.0), (4, 0.05, 4.0), (13, 0.05, 13.0)):
+        expected = weighted_median_fill_torch(disp, mask, guide, radius, s_int, s_space)
+        np.testing.assert_array_equal(weighted_median_fill(disp, mask, guide, radius, s_int, s_space), expected)
+    one = np.array([[1.0, 7.0, 3.0]], np.float32)
+    assert weighted_median_fill_torch(one, np.array([[False, True, False]]), np.array([[0.0, 0.0, 1.0]], np.float32),
+                                      1, 0.5, 1.0).tolist() == [[1.0, 7.0, 3.0]]
+
+
 def test_weighted_median_fill_follows_the_image_edge():
     # an occluded band was refilled along the rows with the wrong value in its lower half; the guide says the
     # lower half belongs to the region below, so the weighted median takes that region's disparity there

@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from ..settings import Settings
+from .weighted_median import spatial_penalty, weighted_median_of_pixels
 
 
 LR_FILLS = ("background", "weighted_median")
@@ -150,11 +151,26 @@ def fill_holes_from_left(disp: np.ndarray) -> np.ndarray:
 
 
 def weighted_median_fill(disp: np.ndarray, mask: np.ndarray, guide: np.ndarray, radius: int,
-                         sigma_intensity: float, sigma_space: float, chunk: int = 4096) -> np.ndarray:
+                         sigma_intensity: float, sigma_space: float) -> np.ndarray:
     """Each pixel of ``mask`` takes the weighted median of ``disp`` over its (2r+1)^2 window (borders
     replicated), weights ``exp(-|I(q) - I(p)| / sigma_intensity - |q - p| / sigma_space)``; others unchanged.
     With every pixel in ``mask`` this is the image-guided weighted median filter of cost-volume filtering
-    stereo: a disparity edge moves onto the nearest image edge, and no new values are invented."""
+    stereo: a disparity edge moves onto the nearest image edge, and no new values are invented. Compiled
+    (:mod:`.weighted_median`); :func:`weighted_median_fill_torch` without numba."""
+    if disp.shape != mask.shape or disp.shape != guide.shape:
+        raise ValueError(f"weighted median: disparity {disp.shape}, mask {mask.shape}, guide {guide.shape} differ")
+    ys, xs = np.nonzero(mask)
+    values = weighted_median_of_pixels(disp, guide, ys, xs, radius, sigma_intensity, sigma_space) if len(ys) else None
+    if values is None:
+        return weighted_median_fill_torch(disp, mask, guide, radius, sigma_intensity, sigma_space)
+    out = np.array(disp, dtype=np.float32, copy=True)
+    out[ys, xs] = values
+    return out
+
+
+def weighted_median_fill_torch(disp: np.ndarray, mask: np.ndarray, guide: np.ndarray, radius: int,
+                               sigma_intensity: float, sigma_space: float, chunk: int = 4096) -> np.ndarray:
+    """:func:`weighted_median_fill` by sorting each window in torch (the reference of the compiled one)."""
     if disp.shape != mask.shape or disp.shape != guide.shape:
         raise ValueError(f"weighted median: disparity {disp.shape}, mask {mask.shape}, guide {guide.shape} differ")
     out = np.array(disp, dtype=np.float32, copy=True)
@@ -163,7 +179,7 @@ def weighted_median_fill(disp: np.ndarray, mask: np.ndarray, guide: np.ndarray, 
         return out
     h, w = disp.shape
     dy, dx = (a.ravel() for a in np.mgrid[-radius: radius + 1, -radius: radius + 1])
-    spatial = (np.hypot(dy, dx) / sigma_space).astype(np.float32)
+    spatial = spatial_penalty(radius, sigma_space)
     src = np.asarray(disp, np.float32)
     g = np.asarray(guide, np.float32)
     for i in range(0, len(ys), chunk):
