@@ -71,7 +71,7 @@ def run_pair(pipe: StereoPipeline, sample, rows: dict[str, PairsRow], domain: st
 def main(root: str = "../shared/realdev") -> None:
     torch.set_num_threads(2)
     folder = PairFolder(root)
-    domains = {folder[i].name: folder.domain(i) for i in range(len(folder))}
+    domains = folder.domains()
     rows = {name: PairsRow(name) for name, *_ in VARIANTS}
     for i in range(len(folder)):
         sample = folder[i]

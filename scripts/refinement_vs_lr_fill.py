@@ -21,7 +21,7 @@ from lrcr_ros.pipeline import StereoPipeline
 def main(root: str = "../shared/realdev") -> None:
     torch.set_num_threads(1)
     folder = PairFolder(root)
-    domains = {folder[i].name: folder.domain(i) for i in range(len(folder))}
+    domains = folder.domains()
     out = {}
     for lr_check in (True, False):
         for steps in (0, 5):

@@ -30,6 +30,7 @@ def test_reader_returns_ground_truth_masks_domains_and_ranges(pairs_root: Path) 
     ds = PairFolder(pairs_root)
     assert [e.name for e in ds.entries] == ["kitti_a", "mb_b", "scene_c"]
     assert [ds.domain(i) for i in range(3)] == ["kitti", "middlebury", "sceneflow"]  # prefix, prefix, index.json
+    assert ds.domains() == {"kitti_a": "kitti", "mb_b": "middlebury", "scene_c": "sceneflow"}
     s = ds[1]  # the PFM one: inf -> unknown
     assert s.left.shape == (48, 96, 3) and s.disparity.shape == (48, 96)
     assert not s.valid[:3].any() and s.valid[3:].any()

@@ -57,17 +57,22 @@ def test_seed_study_refuses_an_unknown_set_before_training(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_refinement_vs_lr_fill_reports_four_variants(tmp_path):
+def run_pairs_script(script: str, folder) -> list[dict]:
+    """``scripts/SCRIPT`` on two fixture pairs written into ``folder``: its JSON lines, one per variant."""
     import json
 
     from pairs_fixture import write_pair
 
     for seed in (1, 2):
-        write_pair(tmp_path / f"pair{seed}", seed)
-    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "refinement_vs_lr_fill.py"), str(tmp_path)],
+        write_pair(folder / f"pair{seed}", seed)
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / script), str(folder)],
                           capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    rows = [json.loads(line) for line in proc.stdout.splitlines()]
+    return [json.loads(line) for line in proc.stdout.splitlines()]
+
+
+def test_refinement_vs_lr_fill_reports_four_variants(tmp_path):
+    rows = run_pairs_script("refinement_vs_lr_fill.py", tmp_path)
     names = [next(iter(r)) for r in rows]
     assert names == [f"lr_check={c} steps={s}" for c in (True, False) for s in (0, 5)]
     for r in rows:
@@ -77,25 +82,17 @@ def test_refinement_vs_lr_fill_reports_four_variants(tmp_path):
 
 
 def test_coarse_oracle_reports_every_variant_and_its_steps0_is_the_pipelines(tmp_path):
-    import json
-
     import numpy as np
 
     from lrcr_ros.data.pairs import PairFolder
     from lrcr_ros.eval.pairs import PairsRow
     from lrcr_ros.pipeline import StereoPipeline
-    from pairs_fixture import write_pair
 
-    for seed in (1, 2):
-        write_pair(tmp_path / f"pair{seed}", seed)
-    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "coarse_oracle.py"), str(tmp_path)],
-                          capture_output=True, text=True, timeout=300, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    rows = {k: v for line in proc.stdout.splitlines() for k, v in json.loads(line).items()}
+    rows = {k: v for line in run_pairs_script("coarse_oracle.py", tmp_path) for k, v in line.items()}
     assert list(rows)[:2] == ["steps=0", "oracle"] and len(rows) == 7
     # its steps=0 row is what the pipeline itself gives at --steps 0
     folder = PairFolder(tmp_path)
-    domains = {folder[i].name: folder.domain(i) for i in range(len(folder))}
+    domains = folder.domains()
     row = PairsRow("steps0")
     for i in range(len(folder)):
         s = folder[i]

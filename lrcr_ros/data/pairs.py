@@ -52,7 +52,8 @@ def pair_range(max_true_disparity: float, width: int, limits: tuple[int, int] = 
 
 class PairFolder:
     """``PairFolder(root)[i]`` -> :class:`StereoSample` with the left ground truth, ``valid`` where it is known,
-    and ``max_disparity`` the range to run it at (:func:`pair_range`); ``domain(i)`` its domain."""
+    and ``max_disparity`` the range to run it at (:func:`pair_range`); ``domain(i)`` its domain, ``domains()``
+    every pair's."""
 
     def __init__(self, root: str | os.PathLike, names: list[str] | None = None) -> None:
         self.root = Path(root)
@@ -88,6 +89,10 @@ class PairFolder:
 
     def domain(self, index: int) -> str:
         return self.entries[index].domain
+
+    def domains(self) -> dict[str, str]:
+        """Each pair's name -> its domain (from the folder listing and index.json: no image is read)."""
+        return {e.name: e.domain for e in self.entries}
 
     def __getitem__(self, index: int) -> StereoSample:
         entry = self.entries[index]

@@ -93,12 +93,13 @@ def evaluate_pairs(folder: PairFolder, models: list[str], steps_zero: bool = Tru
 
     specs = model_rows(models, steps_zero)
     rows = [PairsRow(SGBM_ROW)] + [PairsRow(name) for name, *_ in specs]
-    domains: dict[str, str] = {}
+    domains = folder.domains()
     ranges: dict[str, int] = {}
     for i in range(len(folder)):
         sample = folder[i]
-        name, domain, rng = sample.name, folder.domain(i), int(sample.max_disparity or 64)
-        domains[name], ranges[name] = domain, rng
+        name, rng = sample.name, int(sample.max_disparity or 64)
+        domain = domains[name]
+        ranges[name] = rng
         gt, valid = sample.disparity, sample.valid
         t = time.perf_counter()
         pred = sgbm_disparity(sample.left, sample.right, rng)

@@ -34,6 +34,12 @@ def box_mean(image: np.ndarray, window: int) -> np.ndarray:
     return cv2.boxFilter(image, cv2.CV_32F, (size, size), normalize=True, borderType=cv2.BORDER_REPLICATE)
 
 
+def box_moments(image: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`box_mean` of ``image`` and its variance over the same box (floored at 0)."""
+    mean = box_mean(image, window)
+    return mean, np.maximum(box_mean(image * image, window) - mean * mean, 0.0)
+
+
 def sample_along_rows(image: np.ndarray, shift: np.ndarray) -> np.ndarray:
     """``image`` sampled at ``(x + shift(y, x), y)`` with bilinear interpolation (borders replicated)."""
     h, w = image.shape
@@ -53,18 +59,12 @@ class ZnccMatcher:
         self.source = np.ascontiguousarray(source, dtype=np.float32)
         self.window = window
         self.sign = view_sign(view)
-        h, w = self.target.shape
-        self.grid_x = np.broadcast_to(np.arange(w, dtype=np.float32)[None, :], (h, w))
-        self.grid_y = np.ascontiguousarray(np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)))
-        self.mean_t = box_mean(self.target, window)
-        self.var_t = np.maximum(box_mean(self.target * self.target, window) - self.mean_t * self.mean_t, 0.0)
+        self.mean_t, self.var_t = box_moments(self.target, window)
 
     def cost(self, disparity: np.ndarray) -> np.ndarray:
         """(H, W) cost of matching each pixel at its own ``disparity`` (float32, input pixels)."""
-        xs = self.grid_x + np.float32(self.sign) * disparity
-        warped = cv2.remap(self.source, xs, self.grid_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        mean_w = box_mean(warped, self.window)
-        var_w = np.maximum(box_mean(warped * warped, self.window) - mean_w * mean_w, 0.0)
+        warped = sample_along_rows(self.source, np.float32(self.sign) * disparity)
+        mean_w, var_w = box_moments(warped, self.window)
         cov = box_mean(self.target * warped, self.window) - self.mean_t * mean_w
         return 1.0 - cov / np.sqrt(np.maximum(self.var_t * var_w, 1e-12))
 
@@ -84,8 +84,7 @@ def zncc_costs(target: np.ndarray, source: np.ndarray, disparity: np.ndarray, of
     disp = np.ascontiguousarray(disparity, dtype=np.float32)
     offs = np.ascontiguousarray(offsets, dtype=np.float32)
     if _zncc_compiled is not None:
-        mean_t = box_mean(t, window)
-        var_t = np.maximum(box_mean(t * t, window) - mean_t * mean_t, 0.0)
+        mean_t, var_t = box_moments(t, window)
         return _zncc_compiled(t, np.ascontiguousarray(source, dtype=np.float32), disp, offs, window,
                               np.float32(view_sign(view)), mean_t, var_t)
     matcher = ZnccMatcher(t, source, window, view)

@@ -256,7 +256,7 @@ def pairs_validation(model: StereoModel, preset: Preset, steps: int, folder: Pai
     was_training = model.training
     model.eval()
     row = PairsRow(preset.name)
-    domains: dict[str, str] = {}
+    domains = folder.domains()
     for i in range(len(folder)):
         sample = folder[i]
         ranged = preset.for_range(int(sample.max_disparity))
@@ -264,7 +264,6 @@ def pairs_validation(model: StereoModel, preset: Preset, steps: int, folder: Pai
         pipe.set_steps(steps)
         pipe.early_exit = None
         result = pipe(sample.left, sample.right, right_view=False)
-        domains[sample.name] = folder.domain(i)
         row.record(sample.name, domains[sample.name], result.disparity, sample.disparity, sample.valid,
                    result.timings["total"] / 1000.0)
     model.train(was_training)
