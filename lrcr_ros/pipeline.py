@@ -18,6 +18,7 @@ from .model.coarse import guided_disparity, upsample_coarse_disparity
 from .model.comparative import consistency_maps, induced_disparities
 from .model.disparity import parabola_subpixel, winner_takes_all
 from .model.full_res_step import full_res_subpixel
+from .model.precision import dtype_name, resolve_precision
 from .model.postprocess import (PostProcessConfig, filter_disparity, left_right_fill, upsample_disparity,
                                upsample_map)
 from .model.stereo_model import StereoModel, load_stereo_model
@@ -119,10 +120,11 @@ class StereoPipeline:
     ``.pt`` checkpoint. ``steps`` and the post-processing switches can change between calls (live parameters).
     """
 
-    def __init__(self, preset: Preset, model: StereoModel, device: str = "cpu") -> None:
+    def __init__(self, preset: Preset, model: StereoModel, device: str = "cpu", precision: str = "auto") -> None:
         self.preset = preset
         self.model = model.to(device)
         self.device = torch.device(device)
+        self.set_precision(precision)
         self.postprocess = PostProcessConfig.from_dict(preset.postprocess)
         self.steps = int(model.lrcr.cfg.steps) if model.lrcr is not None else 1
         self.input_scale = 1.0
@@ -130,11 +132,12 @@ class StereoPipeline:
 
     @classmethod
     def from_model(cls, name_or_path: str = "default", device: str = "cpu", max_disparity: int | None = None,
-                   steps: int | None = None, threads: int | None = None, input_scale: float = 1.0
-                   ) -> "StereoPipeline":
+                   steps: int | None = None, threads: int | None = None, input_scale: float = 1.0,
+                   precision: str = "auto") -> "StereoPipeline":
         """Load a preset or checkpoint. ``max_disparity`` sets the range (presets that take any range: WTA and
         coarse-to-fine LRCRs, see :meth:`Preset.with_max_disparity`); ``steps`` the number of recurrent steps
-        (0: the refinement skipped); ``input_scale`` see :meth:`set_input_scale`."""
+        (0: the refinement skipped); ``input_scale`` see :meth:`set_input_scale`; ``precision`` see
+        :meth:`set_precision`."""
         if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
             raise InputError(f"device must be 'cpu' or 'cuda', got {device!r}")
         if device.startswith("cuda") and not torch.cuda.is_available():
@@ -144,7 +147,8 @@ class StereoPipeline:
         preset = resolve_model(name_or_path)
         if max_disparity is not None:
             preset = preset.with_max_disparity(int(max_disparity))
-        pipe = cls(preset, load_stereo_model(preset), device)
+        resolve_precision(precision, device)  # a bad name fails before the model loads
+        pipe = cls(preset, load_stereo_model(preset), device, precision)
         if steps is not None:
             pipe.set_steps(steps)
         pipe.set_input_scale(input_scale)
@@ -184,6 +188,16 @@ class StereoPipeline:
         if not 0.1 <= float(input_scale) <= 1.0:
             raise InputError(f"input_scale must be in [0.1, 1], got {input_scale}")
         self.input_scale = float(input_scale)
+
+    @property
+    def precision(self) -> str:
+        """The cost network's number format in use: ``float32`` or ``bfloat16``."""
+        return dtype_name(self.model.feature_dtype)
+
+    def set_precision(self, precision: str) -> None:
+        """``auto`` (bfloat16 where this device runs it natively: AMX CPUs, bf16 GPUs), ``float32`` or
+        ``bfloat16`` for the cost network's features and the volume's products (lrcr_ros/model/precision.py)."""
+        self.model.feature_dtype = resolve_precision(precision, self.device)
 
     def set_steps(self, steps: int) -> None:
         """Recurrent steps per pair; 0 skips the refinement (the LRCR's input volume read out instead)."""

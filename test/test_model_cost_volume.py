@@ -9,8 +9,8 @@ import torch.nn.functional as F
 
 from lrcr_ros.model.cost_net import CostNetSpec, MatchingCostNet, load_pretrained_mccnn
 from lrcr_ros.model.cost_volume import (
-    cost_volumes, decision_cost_volume, dot_cost_volume, dot_cost_volume_naive, INVALID_COST,
-    right_volume_from_left,
+    cost_volumes, cropped_right_volume, decision_cost_volume, dot_cost_volume, dot_cost_volume_naive, INVALID_COST,
+    is_channels_last, right_volume_from_left,
 )
 
 torch.set_num_threads(1)
@@ -141,3 +141,23 @@ def test_mccnn_volume_of_shifted_texture_has_its_minimum_at_the_true_shift() -> 
     assert float((wta_l == shift).float().mean()) > 0.99
     wta_r = vol_r.argmin(1)[0][5:-5, 5: -shift - 5]
     assert float((wta_r == shift).float().mean()) > 0.99
+
+
+def test_cropped_volumes_equal_the_crop_of_the_full_ones_in_both_layouts() -> None:
+    """``crop`` (the border padding): the skewed right volume of a channels-last left volume equals the right
+    volume cut out of the full one; a plain (B, D, H, W) volume takes the per-disparity path to the same values."""
+    torch.manual_seed(4)
+    dnum, pad = 6, 7
+    left = torch.nn.functional.normalize(torch.randn(2, 8, 5, 40), dim=1)
+    right = torch.nn.functional.normalize(torch.randn(2, 8, 5, 40), dim=1)
+    net = MatchingCostNet(CostNetSpec("mccnn_fast"))
+    full_l, full_r = cost_volumes(net, left, right, dnum, head="fast")
+    crop_l, crop_r = cost_volumes(net, left, right, dnum, head="fast", crop=pad)
+    assert is_channels_last(crop_l) and is_channels_last(crop_r)
+    torch.testing.assert_close(crop_l, full_l[..., pad:-pad])
+    torch.testing.assert_close(crop_r, full_r[..., pad:-pad])
+    torch.testing.assert_close(cropped_right_volume(full_l, pad), full_r[..., pad:-pad])
+    plain = full_l.contiguous()
+    torch.testing.assert_close(right_volume_from_left(plain, 1.0), full_r)
+    with pytest.raises(ValueError, match="pad >= D - 1"):
+        cropped_right_volume(full_l, dnum - 2)

@@ -37,7 +37,8 @@ def _lrcr_preset(tmp: Path, variant: str = "full", steps: int = 3, **lrcr) -> st
 
 @pytest.fixture(scope="module")
 def wta_pipe(tmp_path_factory) -> StereoPipeline:
-    return StereoPipeline.from_model(_write_preset(tmp_path_factory.mktemp("presets"), "tiny"))
+    # float32: the equivalence tests compare to 1e-3, below bfloat16's rounding of the features (test_model_precision)
+    return StereoPipeline.from_model(_write_preset(tmp_path_factory.mktemp("presets"), "tiny"), precision="float32")
 
 
 @pytest.fixture(scope="module")

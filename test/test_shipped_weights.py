@@ -101,15 +101,15 @@ def test_each_checkpoint_embeds_the_preset_its_committed_config_trains(path: Pat
 PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method", "postprocess", "aggregation",
                  "cross_aggregation", "coarse_lrcr", "pad_borders")
 # presets that run another preset's weights at another working resolution (the LRCR takes any range and scale)
-SHARED_WEIGHTS = {"fast": ("default", {"scale": 0.25, "postprocess": {**resolve_model("default").postprocess,
-                                                                      "full_res_step": True, "full_res_radius": 4,
-                                                                      "full_res_window": 4, "full_res_p1": 0.4,
-                                                                      "full_res_p2": 4.0}})}
+SHARED_WEIGHTS = {"fast": ("default", {"scale": 0.375, "coarse_lrcr": {"levels": 32, "min_pool": 4},
+                                      "postprocess": {**resolve_model("default").postprocess,
+                                                      "full_res_step": True, "full_res_radius": 4,
+                                                      "full_res_window": 4, "full_res_p1": 0.4, "full_res_p2": 4.0}})}
 
 
 def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
     """``--model lrcr_ros/weights/coarse.pt`` and ``--model default`` run the same pipeline settings and LRCR
-    settings, so they give the same disparity (``fast`` runs the same weights at a quarter resolution)."""
+    settings, so they give the same disparity (``fast`` runs the same weights at 3/8 resolution)."""
     checked = 0
     for name in preset_names():
         preset = resolve_model(name)
@@ -130,7 +130,7 @@ def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
 # Golden figures of the shipped default on a real pair (Motorcycle at half size, range 64, all pixels with ground
 # truth): measured with the committed weights by this test's own computation. A retrain, a changed preset or a
 # changed pipeline moves them; then re-measure and update them with the README's figures.
-GOLDEN_MOTORCYCLE_HALF = {"steps0_bad2": 11.162, "bad2": 11.291}  # 2026-12-17, weights/coarse.pt (iteration 750)
+GOLDEN_MOTORCYCLE_HALF = {"steps0_bad2": 8.773, "bad2": 8.696}  # 2026-12-17, weights/coarse.pt (iteration 750), scale 0.75
 
 
 def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_output():
@@ -145,7 +145,9 @@ def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_ou
     got = {}
     disps = {}
     for key, steps in (("steps0_bad2", 0), ("bad2", None)):
-        pipe = StereoPipeline.from_model("default", max_disparity=64, steps=steps, threads=2)
+        # float32: the reference on every machine (bfloat16 features, where auto picks them, move the figures by
+        # about 0.1 point: test_model_precision)
+        pipe = StereoPipeline.from_model("default", max_disparity=64, steps=steps, threads=2, precision="float32")
         disps[key] = pipe(left, right, right_view=False).disparity
         got[key] = disparity_metrics(disps[key], gt, valid)["bad2"]
     assert float(np.abs(disps["bad2"] - disps["steps0_bad2"]).max()) > 1.0  # the refinement does something

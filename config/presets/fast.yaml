@@ -1,9 +1,12 @@
-# The latency preset: default's coarse-to-fine LRCR and weights over quarter-resolution MC-CNN + SGM costs (the
-# LRCR at 1/8 resolution for range 128), any range 16..256, then the full-resolution sub-pixel step (ZNCC within
-# +-4 px of the upsampled disparity, the offsets' costs aggregated by SGM: lrcr_ros/model/full_res_step.py). The step's radius and window were chosen on
-# the 17 realdev pairs (docs/research.md); on default's half-resolution output it does not help and is off.
+# The latency preset: default's coarse-to-fine LRCR and weights over MC-CNN + SGM costs at 3/8 of the input
+# resolution, the LRCR on that volume pooled by 4 (min_pool 4: 1/10.7 of the input for range 128), any range
+# 16..256, then the full-resolution sub-pixel step (ZNCC within +-4 px of the upsampled disparity, the offsets'
+# costs aggregated by SGM: lrcr_ros/model/full_res_step.py). The scale and pooling were chosen on the 17 realdev
+# pairs under the 0.3 s budget at 640x480, the step's radius and window too (docs/research.md); on default's
+# output the step does not help and is off.
 extends: default
 name: fast
-description: "fast: the default's coarse-to-fine LRCR (same weights) over quarter-resolution costs, with a full-resolution sub-pixel step"
-scale: 0.25
+description: "fast: the default's coarse-to-fine LRCR (same weights) over 3/8-resolution costs, with a full-resolution sub-pixel step"
+scale: 0.375
+coarse_lrcr: {levels: 32, min_pool: 4}
 postprocess: {full_res_step: true, full_res_radius: 4, full_res_window: 4, full_res_p1: 0.4, full_res_p2: 4.0}

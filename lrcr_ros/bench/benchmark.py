@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..model.precision import PRECISIONS
 from .report import render_markdown
 
 DEFAULT_SIZES = "320x240,640x480,1242x375"
@@ -46,6 +47,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="start no new measurement after this many minutes (0: no limit); what is left is "
                         "reported as skipped")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument("--precision", default="auto", choices=PRECISIONS,
+                   help="number format of the cost network's features: auto (bfloat16 on CPUs with AMX and on bf16 GPUs, else float32), float32, bfloat16")
     p.add_argument("--quick", action="store_true",
                    help="fast run: 2 runs, short budgets, scaling sweeps at the smallest size")
     p.add_argument("--no-scaling", action="store_true", help="skip the resolution / max_disparity / steps section")
@@ -127,7 +130,7 @@ class Runner:
     def common(self) -> dict[str, Any]:
         a = self.args
         return {"runs": a.runs, "warmup": a.warmup, "budget_s": a.budget_s, "threads": a.threads,
-                "device": a.device}
+                "device": a.device, "precision": getattr(a, "precision", "auto")}
 
     def run(self, job: dict[str, Any], label: str, exempt: bool = False) -> dict[str, Any]:
         """Run one job; past the time limit a job is skipped unless ``exempt`` (the seconds-long SGBM reference
@@ -354,11 +357,13 @@ def steps_scaling(runner: Runner, preset: str | None, why: str, size: tuple[int,
 
 
 # -- machine and output ----------------------------------------------------------------------------------------
-def machine_info(threads: int) -> dict[str, Any]:
-    """What the numbers were measured on."""
+def machine_info(threads: int, precision: str = "auto", device: str = "cpu") -> dict[str, Any]:
+    """What the numbers were measured on, and the features' number format that ``precision`` gives there."""
     import cv2
     import numpy as np
     import torch
+
+    from ..model.precision import bfloat16_is_fast, dtype_name, resolve_precision
 
     cpu = "unknown"
     try:
@@ -379,6 +384,8 @@ def machine_info(threads: int) -> dict[str, Any]:
             "memory_gb": mem_gb, "threads": threads, "torch": torch.__version__, "opencv": cv2.__version__,
             "numpy": np.__version__, "python": platform.python_version(), "platform": platform.platform(),
             "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+            "bfloat16_native": bfloat16_is_fast(device),
+            "precision": f"{precision} -> {dtype_name(resolve_precision(precision, device))}",
             "load_average_start": [round(v, 2) for v in os.getloadavg()]}
 
 
@@ -421,6 +428,7 @@ def settings_record(args: argparse.Namespace, sizes: list[tuple[int, int]],
     return {"sizes": [size_label(s) for s in sizes], "paper_sizes": [size_label(s) for s in paper_sizes],
             "runs": args.runs, "warmup": args.warmup, "budget_s": args.budget_s, "max_run_s": args.max_run_s,
             "max_minutes": args.max_minutes, "threads": args.threads, "device": args.device,
+            "precision": args.precision,
             "quick": bool(args.quick), "in_process": bool(args.in_process), "input": INPUT_SOURCE,
             "latency": LATENCY_METHOD, "memory": MEMORY_METHOD, "sgbm": SGBM_METHOD}
 
@@ -499,7 +507,7 @@ def run(args: argparse.Namespace) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     report: dict[str, Any] = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                              "command": command_line(), "machine": machine_info(args.threads),
+                              "command": command_line(), "machine": machine_info(args.threads, args.precision, args.device),
                               "settings": settings_record(args, sizes, paper_sizes)}
     report.update(measure_everything(args, presets, sizes, paper_sizes, disparities))
     report["machine"]["load_average_end"] = [round(v, 2) for v in os.getloadavg()]

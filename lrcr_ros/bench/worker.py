@@ -110,7 +110,7 @@ def measure_pipeline(job: dict[str, Any]) -> dict[str, Any]:
     probe.start()
     pipe = StereoPipeline.from_model(job["model"], device=job.get("device", "cpu"),
                                      max_disparity=job.get("max_disparity"), steps=job.get("steps"),
-                                     threads=threads)
+                                     threads=threads, precision=job.get("precision", "auto"))
     if job.get("no_early_exit"):
         pipe.early_exit = None
     probe.loaded()
@@ -121,7 +121,7 @@ def measure_pipeline(job: dict[str, Any]) -> dict[str, Any]:
     out = {**_summary(times), **probe.report(), "stage_ms": stage_ms, "steps_run": results[-1].steps_run,
            "preset": pipe.name, "description": pipe.describe(), "method": pipe.preset.method,
            "learned": pipe.is_learned, "max_disparity": pipe.max_disparity, "scale": float(pipe.preset.scale),
-           "trained": is_trained(pipe.preset),
+           "trained": is_trained(pipe.preset), "precision": pipe.precision,
            "torch_threads": torch.get_num_threads()}
     if str(job.get("device", "cpu")).startswith("cuda"):
         out["cuda_peak_mb"] = round(torch.cuda.max_memory_allocated() / 2 ** 20, 1)
@@ -138,7 +138,8 @@ def measure_steps(job: dict[str, Any]) -> dict[str, Any]:
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
     left, right = benchmark_pair(job["width"], job["height"])
-    pipe = StereoPipeline.from_model(job["model"], device=job.get("device", "cpu"), threads=threads)
+    pipe = StereoPipeline.from_model(job["model"], device=job.get("device", "cpu"), threads=threads,
+                                     precision=job.get("precision", "auto"))
     if not pipe.is_learned:
         raise ValueError(f"model {pipe.name!r} has no recurrent steps (method {pipe.preset.method})")
     pipe.early_exit = None

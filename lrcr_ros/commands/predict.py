@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..data.formats import DISPARITY_SUFFIXES, read_image, write_disparity
 from ..errors import InputError
+from ..model.precision import PRECISIONS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -22,6 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                              "input volume read out, same post-processing)")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--threads", type=int, help="CPU threads for torch")
+    p.add_argument("--precision", default="auto", choices=PRECISIONS,
+                   help="number format of the cost network's features: auto (bfloat16 on CPUs with AMX and on bf16 GPUs, else float32), float32, bfloat16")
 
 
 def _check_output(path: str | None, what: str) -> None:
@@ -42,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
         _check_output(path, what)
     left, right = read_image(args.left), read_image(args.right)
     pipe = StereoPipeline.from_model(args.model, device=args.device, max_disparity=args.max_disparity,
-                                     steps=args.steps, threads=args.threads)
+                                     steps=args.steps, threads=args.threads, precision=args.precision)
     result = pipe(left, right, right_view=args.right_output is not None)
     write_disparity(args.output, result.disparity)
     if args.attention:

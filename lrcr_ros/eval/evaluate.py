@@ -12,6 +12,7 @@ import numpy as np
 
 from ..data.sample import StereoSample
 from ..errors import InputError
+from ..model.precision import PRECISIONS
 from ..settings import apply_settings
 from .metrics import consistency_split, pooled_metrics
 from .sgbm import sgbm_disparity
@@ -35,6 +36,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-steps-zero", dest="steps_zero", action="store_false",
                    help="--dataset pairs: leave out the --steps 0 row of each learned model")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument("--precision", default="auto", choices=PRECISIONS,
+                   help="number format of the cost network's features: auto (bfloat16 on CPUs with AMX and on bf16 GPUs, else float32), float32, bfloat16")
     p.add_argument("--frames", type=int, help="evaluate the first N frames only")
     p.add_argument("--synthetic-size", default="240x320", help="HxW of synthetic test pairs")
     p.add_argument("--synthetic-set", dest="synthetic_settings", action="append", default=[], metavar="KEY=VALUE",
@@ -108,8 +111,8 @@ def model_row(name_or_path: str) -> TableRow:
     return TableRow(name_or_path, name_or_path, recurrent=recurrent)
 
 
-def evaluate_row(row: TableRow, frames: list, steps: int, mask: str, d1: bool, postprocess: str = "preset"
-                 ) -> tuple[list[ResultRow], dict]:
+def evaluate_row(row: TableRow, frames: list, steps: int, mask: str, d1: bool, postprocess: str = "preset",
+                 device: str = "cpu", precision: str = "auto") -> tuple[list[ResultRow], dict]:
     """Pooled metrics of one method (per step when recurrent) and what the figures need of the first frame.
 
     ``postprocess="none"`` reads every step out without post-processing and adds, per step, where its >2 px
@@ -117,7 +120,7 @@ def evaluate_row(row: TableRow, frames: list, steps: int, mask: str, d1: bool, p
     """
     from ..pipeline import StereoPipeline
 
-    pipe = StereoPipeline.from_model(row.model)
+    pipe = StereoPipeline.from_model(row.model, device=device, precision=precision)
     raw = postprocess == "none"
     if raw:
         pipe.set_postprocess(**POSTPROCESS_OFF)
@@ -230,7 +233,8 @@ def evaluate_rows(rows: list[TableRow], frames: list, args: argparse.Namespace, 
     first_frame: dict[str, dict] = {}
     for row in rows:
         try:
-            res, keep = evaluate_row(row, frames, args.steps, args.mask, d1, args.postprocess)
+            res, keep = evaluate_row(row, frames, args.steps, args.mask, d1, args.postprocess, args.device,
+                                     args.precision)
         except InputError as exc:
             skipped.append(f"{row.label} ({row.model}): {exc}")
             continue
@@ -301,7 +305,7 @@ def frame_steps(model: str, sample: StereoSample, args: argparse.Namespace) -> d
     """Every step's disparity and attention of ``model`` on ``sample`` (the post-processing as asked)."""
     from ..pipeline import StereoPipeline
 
-    pipe = StereoPipeline.from_model(model)
+    pipe = StereoPipeline.from_model(model, device=args.device, precision=args.precision)
     if args.postprocess == "none":
         pipe.set_postprocess(**POSTPROCESS_OFF)
     res = pipe(sample.left, sample.right, keep_steps=True, right_view=False, steps=args.steps)
@@ -334,7 +338,7 @@ def run(args: argparse.Namespace) -> int:
     if args.dataset == "pairs":  # a table of its own: per-domain headline metrics, each pair at its own range
         from .pairs import run_pairs
 
-        run_pairs(args.root, args.models, out_dir, args.steps_zero, args.device, args.pairs)
+        run_pairs(args.root, args.models, out_dir, args.steps_zero, args.device, args.pairs, args.precision)
         return 0
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = table_rows(args)

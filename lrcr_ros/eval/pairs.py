@@ -86,9 +86,11 @@ def model_rows(models: list[str], steps_zero: bool) -> list[tuple[str, str, int 
 
 
 def evaluate_pairs(folder: PairFolder, models: list[str], steps_zero: bool = True, device: str = "cpu",
-                   progress: bool = True) -> tuple[list[PairsRow], dict[str, str], dict[str, int]]:
+                   progress: bool = True, precision: str = "auto"
+                   ) -> tuple[list[PairsRow], dict[str, str], dict[str, int]]:
     """Every row on every pair of ``folder``; returns the rows, each pair's domain and its range (models of a
-    fixed range run at theirs, and a pair as wide as that range is an error)."""
+    fixed range run at theirs, and a pair as wide as that range is an error). ``precision``: see
+    :meth:`StereoPipeline.set_precision`."""
     from ..pipeline import StereoPipeline
 
     specs = model_rows(models, steps_zero)
@@ -106,7 +108,7 @@ def evaluate_pairs(folder: PairFolder, models: list[str], steps_zero: bool = Tru
         rows[0].record(name, domain, pred, gt, valid, time.perf_counter() - t)
         for row, (_, model, steps, any_range) in zip(rows[1:], specs):
             pipe = StereoPipeline.from_model(model, device=device, max_disparity=rng if any_range else None,
-                                             steps=steps)
+                                             steps=steps, precision=precision)
             result = pipe(sample.left, sample.right, right_view=False)
             row.record(name, domain, result.disparity, gt, valid, result.timings["total"] / 1000.0)
         if progress:
@@ -154,15 +156,16 @@ def markdown(rows: list[PairsRow], domains: dict[str, str], ranges: dict[str, in
 
 
 def run_pairs(root: str | None, models: list[str], output: Path, steps_zero: bool = True, device: str = "cpu",
-              names: list[str] | None = None) -> dict:
+              names: list[str] | None = None, precision: str = "auto") -> dict:
     """Evaluate, write ``pairs.md`` and ``pairs.json`` into ``output``, print the table; return the JSON."""
     if not root:
         raise InputError("--dataset pairs needs --root DIR (a folder of NAME/left.png, right.png, disp_left.npy)")
     folder = PairFolder(root, names)
-    rows, domains, ranges = evaluate_pairs(folder, models or ["default", "fast"], steps_zero, device)
+    rows, domains, ranges = evaluate_pairs(folder, models or ["default", "fast"], steps_zero, device,
+                                           precision=precision)
     output.mkdir(parents=True, exist_ok=True)
     md = markdown(rows, domains, ranges, root)
-    data = {"root": str(root), "pairs": {p: {"domain": domains[p], "range": ranges[p]} for p in domains},
+    data = {"root": str(root), "precision": precision, "pairs": {p: {"domain": domains[p], "range": ranges[p]} for p in domains},
             "headline": HEADLINE, "summary": summary(rows, domains),
             "rows": {r.name: {"errors": r.errors, "epe": r.epes, "seconds": r.seconds} for r in rows}}
     (output / "pairs.md").write_text(md)

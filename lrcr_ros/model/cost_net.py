@@ -23,6 +23,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from .precision import LowPrecisionCopy
+
 RECEPTIVE_RADIUS = 5  # five unpadded 3x3 convolutions
 
 
@@ -154,6 +156,7 @@ class MatchingCostNet(nn.Module):
         else:
             self.features_net = ConstantHighwayFeatures(spec.channels, spec.blocks_per_stage)
         self.decision: DecisionNetwork | None = None
+        self._low_precision = LowPrecisionCopy()
         if spec.kind in ("mccnn_accurate", "highway_hybrid"):
             self.decision = DecisionNetwork(spec.channels, spec.hybrid_hidden, spec.hybrid_layers)
 
@@ -162,12 +165,21 @@ class MatchingCostNet(nn.Module):
         """Fast heads compare L2-normalised features by their dot product."""
         return self.spec.kind in ("mccnn_fast", "highway_fast", "highway_hybrid")
 
-    def features(self, image: Tensor) -> Tensor:
-        """(B, 1, H, W) standardised gray image -> (B, C, H, W) features, one per pixel."""
+    def features(self, image: Tensor, dtype: torch.dtype = torch.float32) -> Tensor:
+        """(B, 1, H, W) standardised gray image -> (B, C, H, W) features, one per pixel.
+
+        ``dtype`` bfloat16 runs a bfloat16 channels-last copy of the tower (:mod:`.precision`) and returns
+        bfloat16 channels-last features.
+        """
         padded = F.pad(image, [RECEPTIVE_RADIUS] * 4, mode="replicate")
-        feats = self.features_net(padded)
-        if self.normalises_features:
-            feats = F.normalize(feats, p=2, dim=1)
+        if dtype == torch.float32:
+            feats = self.features_net(padded)
+            return F.normalize(feats, p=2, dim=1) if self.normalises_features else feats
+        tower = self._low_precision.get(self.features_net, dtype, padded.device)
+        feats = tower(padded.to(dtype).contiguous(memory_format=torch.channels_last))
+        if self.normalises_features:  # the norm accumulated in float32, as F.normalize's (eps 1e-12)
+            norm = torch.linalg.vector_norm(feats, dim=1, keepdim=True, dtype=torch.float32).clamp_min(1e-12)
+            feats = feats / norm.to(dtype)
         return feats
 
     def patch_features(self, patches: Tensor) -> Tensor:

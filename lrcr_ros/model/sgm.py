@@ -98,10 +98,10 @@ def sgm_aggregate_compiled(cost: Tensor, cfg: SGMConfig, guide: Tensor | None = 
         raise RuntimeError("numba is not installed")
     b, dnum, h, w = cost.shape
     pen_x, pen_y = edge_penalties(guide, cfg, (b, h, w))
-    hwd = np.ascontiguousarray(cost.detach().float().numpy().transpose(0, 2, 3, 1))  # (B, H, W, D)
+    hwd = cost.detach().float().permute(0, 2, 3, 1).contiguous().numpy()  # (B, H, W, D): free if channels-last
     total = _sgm_kernel()(hwd, np.ascontiguousarray(pen_x.numpy()), np.ascontiguousarray(pen_y.numpy()),
                           np.float32(cfg.p1))
-    return torch.from_numpy(total).permute(0, 3, 1, 2).contiguous().to(cost.dtype)
+    return torch.from_numpy(total).permute(0, 3, 1, 2).to(cost.dtype)  # (B, D, H, W), channels-last memory
 
 
 def _path_step(prev, cur, cost, total, p1, p2, pmin):  # pragma: no cover - runs compiled

@@ -87,6 +87,7 @@ class StereoModel(nn.Module):
         self.aggregation = SGMConfig.from_dict(preset.aggregation or {})
         self.lrcr: LRCR | None = LRCR(lrcr_config(preset)) if preset.method == "lrcr" else None
         self.coarse: CoarseConfig | None = coarse_config(preset)
+        self.feature_dtype = torch.float32  # bfloat16: the feature tower and the volume's products (.precision)
 
     @property
     def num_disparities(self) -> int:
@@ -130,7 +131,7 @@ class StereoModel(nn.Module):
         pad = self.border_padding
         if pad:
             images = F.pad(images, (pad, pad, 0, 0), mode="replicate")
-        return self.cost_net.features(images)
+        return self.cost_net.features(images, self.feature_dtype)
 
     @property
     def aggregates(self) -> bool:
@@ -150,12 +151,8 @@ class StereoModel(nn.Module):
     def volumes_from_features(self, features: Tensor) -> tuple[Tensor, Tensor]:
         """Features of the left views then the right views, stacked on dim 0 -> both views' cost volumes."""
         b = features.shape[0] // 2
-        vol_l, vol_r = cost_volumes(self.cost_net, features[:b], features[b:], self.num_disparities,
-                                    self.preset.cost_head)
-        pad = self.border_padding
-        if pad:
-            vol_l, vol_r = vol_l[..., pad:-pad].contiguous(), vol_r[..., pad:-pad].contiguous()
-        return vol_l, vol_r
+        return cost_volumes(self.cost_net, features[:b], features[b:], self.num_disparities, self.preset.cost_head,
+                            crop=self.border_padding)
 
     @property
     def pool_factor(self) -> int:
@@ -182,6 +179,7 @@ class StereoModel(nn.Module):
         if pad:
             features = features[..., pad:-pad]
         f = self.pool_factor
+        features = features.float()
         if f > 1:
             features = F.avg_pool2d(features, f, ceil_mode=True)
         features = features * (c ** 0.5 if self.cost_net.normalises_features else 1.0)

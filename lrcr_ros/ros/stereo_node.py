@@ -83,7 +83,8 @@ class ModelLoader:
             pipeline = StereoPipeline.from_model(cfg["model"], device=cfg["device"],
                                                  max_disparity=cfg["max_disparity"] or None,
                                                  threads=cfg["threads"] or None,
-                                                 input_scale=float(cfg["input_scale"]))
+                                                 input_scale=float(cfg["input_scale"]),
+                                                 precision=str(cfg["precision"]))
             self.load_s = time.perf_counter() - t0
             self.warm_up_s = pipeline.warm_up(right_view=bool(cfg["publish.right"]),
                                               size=self.warm_up_size)
@@ -215,7 +216,7 @@ class StereoNode(Node):
                         + (f"; {' and '.join(wanted)} cannot be made without it and stay off" if wanted else ""))
         log.info(f"ready after {time.monotonic() - self._started:.1f} s (model {self.loader.load_s:.1f} s, warm-up "
                  f"{self.loader.warm_up_s:.1f} s): model {p.name!r} ({'LRCR' if p.is_learned else 'WTA'}, max "
-                 f"disparity {p.max_disparity / p.input_scale:g}, steps {p.steps}) on {cfg['device']}; inputs "
+                 f"disparity {p.max_disparity / p.input_scale:g}, steps {p.steps}) on {cfg['device']} in {p.precision}; inputs "
                  f"{', '.join(s.topic_name for s in self.subscriptions_by_slot.values())} "
                  f"({cfg['input_qos']} QoS, {'approximate' if cfg['approximate_sync'] else 'exact'} sync); "
                  f"output {self.pub_disparity.topic_name}")
