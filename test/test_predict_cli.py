@@ -157,3 +157,18 @@ def test_a_range_out_of_limits_or_wider_than_the_image_is_one_clear_error(pair_d
     _assert_one_line_error(_predict(*base, "--max-disparity", "160"), "max_disparity 160", "width 160")
     _assert_one_line_error(_predict(*base, "--steps", "-1"), "steps")
     assert not (tmp_path / "d.npy").exists()
+
+
+def test_precision_float32_is_the_in_process_reference_and_a_bad_name_is_refused(pair_dir: Path, tmp_path: Path
+                                                                               ) -> None:
+    ref = StereoPipeline.from_model(str(pair_dir / "tiny.yaml"), precision="float32")(
+        read_image(pair_dir / "left.png"), read_image(pair_dir / "right.png"), right_view=False)
+    out = tmp_path / "d.npy"
+    base = ["--left", str(pair_dir / "left.png"), "--right", str(pair_dir / "right.png"), "--output", str(out),
+            "--model", str(pair_dir / "tiny.yaml")]
+    proc = _predict(*base, "--precision", "float32")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout.strip().splitlines()[-1])["precision"] == "float32"
+    np.testing.assert_allclose(read_disparity(out), ref.disparity, atol=1e-4)
+    proc = _predict(*base, "--precision", "half")
+    assert proc.returncode == 2 and "invalid choice: 'half'" in proc.stderr

@@ -100,16 +100,20 @@ def test_each_checkpoint_embeds_the_preset_its_committed_config_trains(path: Pat
 
 PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method", "postprocess", "aggregation",
                  "cross_aggregation", "coarse_lrcr", "pad_borders")
-# presets that run another preset's weights at another working resolution (the LRCR takes any range and scale)
-SHARED_WEIGHTS = {"fast": ("default", {"scale": 0.375, "coarse_lrcr": {"levels": 32, "min_pool": 4},
-                                      "postprocess": {**resolve_model("default").postprocess,
-                                                      "full_res_step": True, "full_res_radius": 4,
-                                                      "full_res_window": 4, "full_res_p1": 0.4, "full_res_p2": 4.0}})}
+# presets that run their weights at another working resolution than they were trained at (the LRCR takes any
+# range and scale): default at 3/4 (trained at 1/2), fast at 3/8 with the LRCR pooled by 4
+SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75}),
+                  "fast": ("default", {"scale": 0.375, "coarse_lrcr": {"levels": 32, "min_pool": 4},
+                                       "postprocess": {**resolve_model("default").postprocess,
+                                                       "full_res_step": True, "full_res_radius": 4,
+                                                       "full_res_window": 4, "full_res_p1": 0.4,
+                                                       "full_res_p2": 4.0}})}
 
 
 def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
-    """``--model lrcr_ros/weights/coarse.pt`` and ``--model default`` run the same pipeline settings and LRCR
-    settings, so they give the same disparity (``fast`` runs the same weights at 3/8 resolution)."""
+    """``--model lrcr_ros/weights/X.pt`` runs the pipeline and LRCR settings its weights were trained with, and
+    the preset that ships them the same but for the differences declared in :data:`SHARED_WEIGHTS` (``default``
+    and ``fast`` run coarse.pt at other scales than its training's 1/2)."""
     checked = 0
     for name in preset_names():
         preset = resolve_model(name)
@@ -117,7 +121,7 @@ def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
             continue
         bare = resolve_model(str(WEIGHTS_DIR / preset.weights))
         expected = {k: getattr(bare, k) for k in PIPELINE_KEYS}
-        if name in SHARED_WEIGHTS:  # the owner of the weights runs the bare checkpoint's pipeline; this one differs
+        if name in SHARED_WEIGHTS:  # the declared differences from the bare checkpoint's pipeline
             owner, differences = SHARED_WEIGHTS[name]
             assert resolve_model(owner).weights == preset.weights, name
             expected.update(differences)

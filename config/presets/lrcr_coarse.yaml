@@ -1,5 +1,6 @@
 # The coarse-to-fine LRCR architecture that `default` and `fast` run (weights: null here; trained by
-# config/train/coarse_stage1.yaml and coarse_stage2.yaml). Pretrained MC-CNN fast costs at half resolution with
+# config/train/coarse_stage1.yaml and coarse_stage2.yaml at this half resolution, then default runs it at 3/4 and
+# fast at 3/8). Pretrained MC-CNN fast costs at half resolution with
 # as many levels as the range needs there, SGM (4 paths); the LRCR refines that volume pooled by 2 or more
 # (lrcr_ros/model/coarse.py) to 32 levels, so one set of weights serves any range from 16 to 256 px; the refined
 # coarse disparity is read back into the half-resolution volume (best cost within +-f levels, parabola sub-pixel).
