@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from lrcr_ros.model.coarse import CoarseConfig, guided_disparity, pool_volume, upsample_coarse_disparity
+from lrcr_ros.model.coarse import (CoarseConfig, guided_disparity, guided_disparity_torch, pool_volume,
+                                   upsample_coarse_disparity)
 from lrcr_ros.model.disparity import winner_takes_all
 from lrcr_ros.model.sgm import SGMConfig, sgm_aggregate, sgm_aggregate_compiled, sgm_aggregate_torch
 from lrcr_ros.settings import InputError
@@ -66,6 +67,21 @@ def test_guided_disparity_finds_the_true_minimum_near_the_guide_and_only_there()
     assert torch.equal(far, torch.full_like(far, 30.0))
     edge = guided_disparity(vol, torch.full((1, 1, 8, 12), 39.6), radius=2, subpixel=False)
     assert float(edge.max()) <= 39  # windows clipped at the last level
+
+
+def test_compiled_guided_read_out_equals_the_torch_one_in_both_layouts() -> None:
+    """Same winners (ties to the lowest level), same parabola bits; guides off the range and on .5 included."""
+    torch.manual_seed(5)
+    vol = torch.rand(2, 17, 9, 13)
+    vol[:, 4:6] = 0.25  # ties
+    guide = torch.cat([torch.rand(1, 1, 9, 13) * 20 - 2, torch.full((1, 1, 9, 13), 4.5)], 0)
+    for volume in (vol, vol.contiguous(memory_format=torch.channels_last)):
+        for radius in (0, 1, 3):
+            for sub in (True, False):
+                got = guided_disparity(volume, guide, radius, sub)
+                assert got.shape == (2, 1, 9, 13) and got.dtype == torch.float32
+                assert torch.equal(got, guided_disparity_torch(vol, guide, radius, sub)), (radius, sub)
+    assert guided_disparity(vol.requires_grad_(), guide, 2).requires_grad  # gradients: the torch path
 
 
 def test_compiled_sgm_equals_the_torch_recurrence() -> None:

@@ -13,9 +13,15 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a pinned requirement; the torch path is the fallback
+    numba = None
 
 from ..settings import Settings
 from .disparity import parabola_subpixel
@@ -87,7 +93,21 @@ def upsample_coarse_disparity(coarse: Tensor, factor: int, size: tuple[int, int]
 
 def guided_disparity(volume: Tensor, guide: Tensor, radius: int, subpixel: bool = True) -> Tensor:
     """The lowest cost of ``volume`` (B, D, H, W) within ``round(guide) +- radius`` levels, per pixel, with a
-    parabola sub-pixel fit around it when ``subpixel``. ``guide`` is (B, 1, H, W) in the volume's levels."""
+    parabola sub-pixel fit around it when ``subpixel``. ``guide`` is (B, 1, H, W) in the volume's levels.
+
+    CPU tensors without gradients take the compiled path (numba, parallel over rows; free for channels-last
+    volumes), others :func:`guided_disparity_torch`; the values are the same (tested)."""
+    if numba is not None and volume.device.type == "cpu" and not (volume.requires_grad or guide.requires_grad):
+        hwd = volume.detach().float().permute(0, 2, 3, 1).contiguous().numpy()
+        centre = guide.detach().float()[:, 0].contiguous().numpy()
+        out = np.empty(centre.shape, np.float32)
+        _guided_read_out_compiled(hwd, centre, int(radius), bool(subpixel), out)
+        return torch.from_numpy(out)[:, None].to(volume.dtype)
+    return guided_disparity_torch(volume, guide, radius, subpixel)
+
+
+def guided_disparity_torch(volume: Tensor, guide: Tensor, radius: int, subpixel: bool = True) -> Tensor:
+    """:func:`guided_disparity` in torch (any device, differentiable in the sub-pixel part)."""
     dnum = volume.shape[1]
     centre = guide.round().long().clamp(0, dnum - 1)
     offsets = torch.arange(-radius, radius + 1, device=volume.device).view(1, -1, 1, 1)
@@ -96,3 +116,35 @@ def guided_disparity(volume: Tensor, guide: Tensor, radius: int, subpixel: bool 
     window = torch.gather(volume, 1, idx.clamp(0, dnum - 1)).masked_fill(~inside, float("inf"))
     best = torch.gather(idx, 1, window.argmin(dim=1, keepdim=True)).clamp(0, dnum - 1).to(volume.dtype)
     return parabola_subpixel(volume, best) if subpixel else best
+
+
+def _guided_read_out(hwd, centre, radius, subpixel, out):  # pragma: no cover - runs compiled
+    """``out[n, y, x]``: the first lowest of ``hwd[n, y, x, c - r .. c + r]`` (``c = rint(centre)``, clamped to the
+    levels), then the parabola of :func:`~lrcr_ros.model.disparity.parabola_subpixel`, in float32 step by step as
+    torch computes it."""
+    n_img, h, w, dnum = hwd.shape
+    two = np.float32(2.0)
+    for job in numba.prange(n_img * h):
+        n, y = job // h, job % h
+        for x in range(w):
+            c = min(max(int(np.rint(centre[n, y, x])), 0), dnum - 1)
+            lo, hi = max(c - radius, 0), min(c + radius, dnum - 1)
+            best = lo
+            best_cost = hwd[n, y, x, lo]
+            for d in range(lo + 1, hi + 1):
+                if hwd[n, y, x, d] < best_cost:
+                    best_cost = hwd[n, y, x, d]
+                    best = d
+            value = np.float32(best)
+            if subpixel and 0 < best < dnum - 1:
+                cm, cp = hwd[n, y, x, best - 1], hwd[n, y, x, best + 1]
+                curvature = np.float32(np.float32(cp - two * best_cost) + cm)
+                if curvature > 1e-9:
+                    delta = np.float32(np.float32(cp - cm) / np.float32(two * curvature))
+                    value = np.float32(value - min(max(delta, np.float32(-0.5)), np.float32(0.5)))
+            out[n, y, x] = value
+
+
+# compiled lazily on the first call and cached on disk (no fast-math: the values equal the torch path's)
+if numba is not None:
+    _guided_read_out_compiled = numba.njit(parallel=True, cache=True)(_guided_read_out)

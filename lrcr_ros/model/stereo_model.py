@@ -179,9 +179,9 @@ class StereoModel(nn.Module):
         if pad:
             features = features[..., pad:-pad]
         f = self.pool_factor
-        features = features.float()
-        if f > 1:
+        if f > 1:  # pooled in the features' own dtype (float accumulation), then float32: 1 / f^2 of the copy
             features = F.avg_pool2d(features, f, ceil_mode=True)
+        features = features.float()
         features = features * (c ** 0.5 if self.cost_net.normalises_features else 1.0)
         b = features.shape[0] // 2
         return features[:b].contiguous(), features[b:].contiguous()
