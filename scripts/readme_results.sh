@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # The README's results on the committed weights: the benchmark (default, fast and the WTA baselines against
 # StereoSGBM at the same range, 640x480), the real pairs of ../shared/realdev per domain (SGBM, default, fast and
-# both at --steps 0, each pair at its own range), and Motorcycle (every step of default and fast, t = 0 the
-# refinement skipped, beside the raw MC-CNN WTA and SGBM). Run it on an otherwise idle machine (stop any training
+# both at --steps 0, each pair at its own range), Motorcycle (every step of default and fast, t = 0 the
+# refinement skipped, beside the raw MC-CNN WTA and SGBM), and default and fast again with the cost network in
+# float32 (what a CPU without AMX runs; on this machine auto picks bfloat16), and the scale trade of the
+# presets table (config/examples/). Run it on an otherwise idle machine (stop any training
 # first: the benchmark times are wall times).
 #   bash scripts/readme_results.sh [OUT]      (default OUT=out/results; REALDEV=../shared/realdev)
 set -euo pipefail
@@ -16,3 +18,14 @@ $PY -m lrcr_ros evaluate --dataset pairs --root "$REALDEV" --model default --mod
     --output "$OUT/pairs"
 $PY -m lrcr_ros evaluate --dataset motorcycle --rows mccnn_wta --model default --model fast --threads 2 \
     --output "$OUT/motorcycle"
+$PY -m lrcr_ros benchmark --presets default,fast --sizes 640x480 --runs 3 --threads 2 --precision float32 \
+    --cold-start none --max-steps 1 --output "$OUT/benchmark_float32"
+# the README's scale trade: default's and fast's chains at other scales (config/examples/), realdev and 640x480
+$PY -m lrcr_ros evaluate --dataset pairs --root "$REALDEV" --rows --no-steps-zero --threads 2 \
+    --model config/examples/default_half.yaml --model config/examples/default_s0625.yaml \
+    --model config/examples/fast_quarter.yaml --model config/examples/fast_s03.yaml --output "$OUT/pairs_scales"
+$PY -m lrcr_ros benchmark --presets config/examples/default_half.yaml,config/examples/default_s0625.yaml,config/examples/fast_quarter.yaml,config/examples/fast_s03.yaml \
+    --sizes 640x480 --runs 3 --threads 2 --cold-start none --max-steps 1 --output "$OUT/benchmark_scales"
+$PY -m lrcr_ros benchmark --presets config/examples/default_half.yaml --sizes 640x480 --runs 3 --threads 2 \
+    --precision float32 --cold-start none --max-steps 1 --scaling-preset config/examples/default_half.yaml \
+    --output "$OUT/benchmark_half_float32"

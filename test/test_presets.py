@@ -48,3 +48,15 @@ def test_range_changes_only_where_a_preset_takes_any_range() -> None:
     for bad in (lo - 1, hi + 1):
         with pytest.raises(InputError, match=f"{lo}..{hi}"):
             resolve_model("fast").with_max_disparity(bad)
+
+
+def test_example_presets_run_the_shipped_weights_at_other_scales() -> None:
+    """config/examples/*.yaml (the README's scale trade) resolve, each named as its file, with default's weights."""
+    from lrcr_ros.presets import config_dir
+
+    examples = sorted((config_dir() / "examples").glob("*.yaml"))
+    assert len(examples) >= 4
+    for path in examples:
+        preset = resolve_model(str(path))
+        assert preset.name == path.stem and preset.weights == resolve_model("default").weights, path.name
+        assert preset.scale != resolve_model("default").scale or preset.coarse_lrcr != resolve_model("default").coarse_lrcr

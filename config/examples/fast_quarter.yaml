@@ -1,0 +1,6 @@
+# fast as it shipped until 2026-12-17: quarter resolution, the LRCR pooled by 2. README, "Presets".
+extends: fast
+name: fast_quarter
+description: "fast at quarter resolution, the LRCR pooled by 2"
+scale: 0.25
+coarse_lrcr: {levels: 32, min_pool: 2}

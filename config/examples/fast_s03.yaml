@@ -1,0 +1,7 @@
+# fast's chain and weights at 0.3 of the input resolution, the LRCR pooled by 2 (the LRCR's share of the time
+# grows: README, "Presets").
+extends: fast
+name: fast_s03
+description: "fast at 0.3 resolution, the LRCR pooled by 2"
+scale: 0.3
+coarse_lrcr: {levels: 32, min_pool: 2}
