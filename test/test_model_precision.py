@@ -92,3 +92,16 @@ def test_pipeline_in_bfloat16_gives_the_float32_disparity_up_to_rounding():
     assert np.median(out["bfloat16"][inside]) == pytest.approx(6.0, abs=0.5)
     with pytest.raises(InputError, match="precision must be one of"):
         StereoPipeline.from_model("mccnn_wta", precision="half")
+
+
+def test_a_pipeline_on_a_shallow_copy_leaves_the_training_model_in_float32():
+    """The trainer's validations run the pipeline on ``model.at_range(preset)``: its number format is the copy's."""
+    from lrcr_ros.model.stereo_model import StereoModel
+    from lrcr_ros.pipeline import StereoPipeline
+    from lrcr_ros.presets import resolve_model
+
+    preset = resolve_model("mccnn_wta")
+    model = StereoModel(preset)
+    pipe = StereoPipeline(preset, model.at_range(preset), precision="bfloat16")
+    assert pipe.precision == "bfloat16" and model.feature_dtype == torch.float32
+    assert pipe.model.cost_net is model.cost_net  # the same weights

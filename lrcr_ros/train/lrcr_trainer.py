@@ -216,7 +216,8 @@ def real_validation(model: StereoModel, preset: Preset, steps: int) -> dict[str,
     left, right, gt = skimage.data.stereo_motorcycle()
     was_training = model.training
     model.eval()
-    pipe = StereoPipeline(preset, model, device=str(next(model.parameters()).device))
+    # a shallow copy: the pipeline sets its number format (precision auto) on its model, not on the one training
+    pipe = StereoPipeline(preset, model.at_range(preset), device=str(next(model.parameters()).device))
     pipe.set_steps(steps)
     pipe.early_exit = None
     result = pipe(left, right, right_view=False)
@@ -260,6 +261,7 @@ def pairs_validation(model: StereoModel, preset: Preset, steps: int, folder: Pai
     for i in range(len(folder)):
         sample = folder[i]
         ranged = preset.for_range(int(sample.max_disparity))
+        # a shallow copy at the pair's range, with its own number format (the training model stays float32)
         pipe = StereoPipeline(ranged, model.at_range(ranged), device=str(next(model.parameters()).device))
         pipe.set_steps(steps)
         pipe.early_exit = None
