@@ -192,7 +192,7 @@ def test_resolution_sweep_fills_in_sizes_the_table_skipped() -> None:
 
 def test_time_limit_skips_the_remaining_measurements() -> None:
     args = argparse.Namespace(max_minutes=1e-9, in_process=True, runs=1, warmup=0, budget_s=1.0, threads=1,
-                              device="cpu", job_timeout=10.0)
+                              device="cpu", precision="auto", job_timeout=10.0)
     runner = bench.Runner(args)
     assert "time limit" in runner.run({"kind": "sgbm"}, "x")["skipped"]
     # the SGBM reference of a measurement already made is exempt

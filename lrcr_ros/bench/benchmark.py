@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..model.precision import PRECISIONS
+from ..model.precision import add_precision_argument
 from .report import render_markdown
 
 DEFAULT_SIZES = "320x240,640x480,1242x375"
@@ -47,8 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="start no new measurement after this many minutes (0: no limit); what is left is "
                         "reported as skipped")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
-    p.add_argument("--precision", default="auto", choices=PRECISIONS,
-                   help="number format of the cost network's features: auto (bfloat16 on CPUs with AMX and on bf16 GPUs, else float32), float32, bfloat16")
+    add_precision_argument(p)
     p.add_argument("--quick", action="store_true",
                    help="fast run: 2 runs, short budgets, scaling sweeps at the smallest size")
     p.add_argument("--no-scaling", action="store_true", help="skip the resolution / max_disparity / steps section")
@@ -130,7 +129,7 @@ class Runner:
     def common(self) -> dict[str, Any]:
         a = self.args
         return {"runs": a.runs, "warmup": a.warmup, "budget_s": a.budget_s, "threads": a.threads,
-                "device": a.device, "precision": getattr(a, "precision", "auto")}
+                "device": a.device, "precision": a.precision}
 
     def run(self, job: dict[str, Any], label: str, exempt: bool = False) -> dict[str, Any]:
         """Run one job; past the time limit a job is skipped unless ``exempt`` (the seconds-long SGBM reference
@@ -507,7 +506,8 @@ def run(args: argparse.Namespace) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     report: dict[str, Any] = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                              "command": command_line(), "machine": machine_info(args.threads, args.precision, args.device),
+                              "command": command_line(),
+                              "machine": machine_info(args.threads, args.precision, args.device),
                               "settings": settings_record(args, sizes, paper_sizes)}
     report.update(measure_everything(args, presets, sizes, paper_sizes, disparities))
     report["machine"]["load_average_end"] = [round(v, 2) for v in os.getloadavg()]

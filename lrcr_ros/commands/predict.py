@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..data.formats import DISPARITY_SUFFIXES, read_image, write_disparity
 from ..errors import InputError
-from ..model.precision import PRECISIONS
+from ..model.precision import add_precision_argument
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,8 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                              "input volume read out, same post-processing)")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--threads", type=int, help="CPU threads for torch")
-    p.add_argument("--precision", default="auto", choices=PRECISIONS,
-                   help="number format of the cost network's features: auto (bfloat16 on CPUs with AMX and on bf16 GPUs, else float32), float32, bfloat16")
+    add_precision_argument(p)
 
 
 def _check_output(path: str | None, what: str) -> None:

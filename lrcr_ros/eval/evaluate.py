@@ -12,7 +12,7 @@ import numpy as np
 
 from ..data.sample import StereoSample
 from ..errors import InputError
-from ..model.precision import PRECISIONS
+from ..model.precision import add_precision_argument
 from ..settings import apply_settings
 from .metrics import consistency_split, pooled_metrics
 from .sgbm import sgbm_disparity
@@ -36,8 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-steps-zero", dest="steps_zero", action="store_false",
                    help="--dataset pairs: leave out the --steps 0 row of each learned model")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
-    p.add_argument("--precision", default="auto", choices=PRECISIONS,
-                   help="number format of the cost network's features: auto (bfloat16 on CPUs with AMX and on bf16 GPUs, else float32), float32, bfloat16")
+    add_precision_argument(p)
     p.add_argument("--frames", type=int, help="evaluate the first N frames only")
     p.add_argument("--synthetic-size", default="240x320", help="HxW of synthetic test pairs")
     p.add_argument("--synthetic-set", dest="synthetic_settings", action="append", default=[], metavar="KEY=VALUE",

@@ -165,7 +165,8 @@ def run_pairs(root: str | None, models: list[str], output: Path, steps_zero: boo
                                            precision=precision)
     output.mkdir(parents=True, exist_ok=True)
     md = markdown(rows, domains, ranges, root)
-    data = {"root": str(root), "precision": precision, "pairs": {p: {"domain": domains[p], "range": ranges[p]} for p in domains},
+    data = {"root": str(root), "precision": precision,
+            "pairs": {p: {"domain": domains[p], "range": ranges[p]} for p in domains},
             "headline": HEADLINE, "summary": summary(rows, domains),
             "rows": {r.name: {"errors": r.errors, "epe": r.epes, "seconds": r.seconds} for r in rows}}
     (output / "pairs.md").write_text(md)

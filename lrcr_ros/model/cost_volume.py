@@ -86,10 +86,15 @@ def cropped_right_volume(left_volume: Tensor, pad: int) -> Tensor:
     b, dnum, h, w = left_volume.shape
     if pad < dnum - 1 or not is_channels_last(left_volume):
         raise ValueError("cropped_right_volume needs a channels-last volume and pad >= D - 1")
-    hwd = left_volume.permute(0, 2, 3, 1)
-    s = hwd.stride()  # hwd[y, x + pad + d, d] sits at y s1 + (x + pad) s2 + d (s2 + 1)
-    skewed = hwd.as_strided((b, h, w - 2 * pad, dnum), (s[0], s[1], s[2], s[2] + 1),
-                            hwd.storage_offset() + pad * s[2])
+    return _skewed_copy(left_volume.permute(0, 2, 3, 1), pad, w - 2 * pad)
+
+
+def _skewed_copy(hwd: Tensor, first: int, width: int) -> Tensor:
+    """``out[d, y, x] = hwd[y, first + x + d, d]`` for ``x < width``, channels-last: one strided copy of a
+    compact (B, H, W, D) tensor (the caller keeps ``first + width - 1 + D - 1`` inside its width)."""
+    b, h, _, dnum = hwd.shape
+    s = hwd.stride()  # hwd[y, first + x + d, d] sits at y s1 + (first + x) s2 + d (s2 + 1)
+    skewed = hwd.as_strided((b, h, width, dnum), (s[0], s[1], s[2], s[2] + 1), hwd.storage_offset() + first * s[2])
     return skewed.contiguous().permute(0, 3, 1, 2)
 
 
@@ -106,10 +111,8 @@ def right_volume_from_left(left_volume: Tensor, invalid_cost: float) -> Tensor:
     volume gives a channels-last one, by one skewed copy; others one copy per disparity."""
     b, dnum, h, w = left_volume.shape
     if is_channels_last(left_volume):
-        hwd = torch.nn.functional.pad(left_volume.permute(0, 2, 3, 1), (0, 0, 0, dnum), value=invalid_cost)
-        s = hwd.stride()  # hwd[y, x + d, d] sits at y s1 + x s2 + d (s2 + 1)
-        skewed = hwd.as_strided((b, h, w, dnum), (s[0], s[1], s[2], s[2] + 1))
-        return skewed.contiguous().permute(0, 3, 1, 2)
+        padded = torch.nn.functional.pad(left_volume.permute(0, 2, 3, 1), (0, 0, 0, dnum), value=invalid_cost)
+        return _skewed_copy(padded, 0, w)
     right = left_volume.new_full((b, dnum, h, w), invalid_cost)
     for d in range(min(dnum, w)):
         right[:, d, :, : w - d] = left_volume[:, d, :, d:]
@@ -146,10 +149,10 @@ def cost_volumes(
     """Both views' cost volumes from one feature map per view. ``head``: fast | decision | hybrid | auto.
 
     Features of any float dtype and memory format (:mod:`.precision`); the volumes are float32 (the fast
-    head's in channels-last memory, :func:`dot_cost_volume`).
-    ``crop`` cuts that many columns off both sides of both volumes (the border padding of
-    :meth:`StereoModel.features`). ``hybrid`` (Shaked & Wolf) averages the fast and the decision costs; ``auto`` uses the decision head when the
-    network has one (MC-CNN accurate, highway hybrid) and the fast head otherwise.
+    head's in channels-last memory, :func:`dot_cost_volume`). ``crop`` cuts that many columns off both sides of
+    both volumes (the border padding of :meth:`StereoModel.features`). ``hybrid`` (Shaked & Wolf) averages the
+    fast and the decision costs; ``auto`` uses the decision head when the network has one (MC-CNN accurate,
+    highway hybrid) and the fast head otherwise.
     """
     if head == "auto":
         head = "decision" if net.decision is not None and not net.normalises_features else (

@@ -10,6 +10,7 @@ convolutions gain nothing from bfloat16 on a CPU (measured in docs/research.md).
 from __future__ import annotations
 
 import copy
+import argparse
 from typing import TYPE_CHECKING
 
 from ..errors import InputError
@@ -19,6 +20,13 @@ if TYPE_CHECKING:  # torch is imported where it is used, so the CLI can name PRE
     from torch import nn
 
 PRECISIONS = ("auto", "float32", "bfloat16")
+PRECISION_HELP = ("number format of the cost network's features: auto (bfloat16 where the device runs it natively: "
+                  "AMX CPUs, bf16 GPUs; else float32), float32 or bfloat16")
+
+
+def add_precision_argument(parser: argparse.ArgumentParser) -> None:
+    """``--precision auto|float32|bfloat16`` (default auto), as predict, evaluate and benchmark take it."""
+    parser.add_argument("--precision", default="auto", choices=PRECISIONS, help=PRECISION_HELP)
 
 
 def bfloat16_is_fast(device: torch.device | str) -> bool:
@@ -64,8 +72,7 @@ class LowPrecisionCopy:
         self._module: nn.Module | None = None
 
     def get(self, source: nn.Module, dtype: torch.dtype, device: torch.device) -> nn.Module:
-        params = list(source.parameters())
-        key = (dtype, device, tuple((id(p), p._version, p.data_ptr()) for p in params))
+        key = (dtype, device, tuple((id(p), p._version, p.data_ptr()) for p in source.parameters()))
         if self._module is None or key != self._key:
             import torch
 

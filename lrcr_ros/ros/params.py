@@ -12,7 +12,7 @@ from typing import Any
 
 from ..errors import InputError
 from ..model.postprocess import LR_FILLS
-from ..model.precision import PRECISIONS
+from ..model.precision import PRECISION_HELP, PRECISIONS
 
 INPUT_QOS_CHOICES = ("sensor_data", "reliable")
 
@@ -48,9 +48,7 @@ STATIC_PARAMS: tuple[ParamSpec, ...] = (
               "(default, fast and the WTA presets take any range; the paper presets keep theirs)",
               int_range=(0, 256)),
     ParamSpec("threads", 0, "torch CPU threads; 0 keeps torch's default", int_range=(0, 256)),
-    ParamSpec("precision", "auto", "number format of the cost network's features: auto (bfloat16 where the "
-              "device runs it natively: AMX CPUs, bf16 GPUs; else float32), float32 or bfloat16",
-              choices=PRECISIONS),
+    ParamSpec("precision", "auto", PRECISION_HELP, choices=PRECISIONS),
     ParamSpec("input_scale", 1.0, "downscale factor applied to the input images before inference; outputs are "
               "upsampled back to the input size", float_range=(0.1, 1.0)),
     ParamSpec("warm_up_size", "640x480", "WIDTHxHEIGHT of the seeded pair the model runs once before the inputs "

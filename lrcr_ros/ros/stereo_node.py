@@ -216,7 +216,8 @@ class StereoNode(Node):
                         + (f"; {' and '.join(wanted)} cannot be made without it and stay off" if wanted else ""))
         log.info(f"ready after {time.monotonic() - self._started:.1f} s (model {self.loader.load_s:.1f} s, warm-up "
                  f"{self.loader.warm_up_s:.1f} s): model {p.name!r} ({'LRCR' if p.is_learned else 'WTA'}, max "
-                 f"disparity {p.max_disparity / p.input_scale:g}, steps {p.steps}) on {cfg['device']} in {p.precision}; inputs "
+                 f"disparity {p.max_disparity / p.input_scale:g}, steps {p.steps}) on {cfg['device']} in "
+                 f"{p.precision}; inputs "
                  f"{', '.join(s.topic_name for s in self.subscriptions_by_slot.values())} "
                  f"({cfg['input_qos']} QoS, {'approximate' if cfg['approximate_sync'] else 'exact'} sync); "
                  f"output {self.pub_disparity.topic_name}")
