@@ -21,7 +21,7 @@ from .model.full_res_step import full_res_subpixel
 from .model.precision import dtype_name, resolve_precision
 from .model.postprocess import (PostProcessConfig, filter_disparity, left_right_fill, upsample_disparity,
                                upsample_map)
-from .model.stereo_model import StereoModel, load_stereo_model
+from .model.stereo_model import PairFeatures, StereoModel, load_stereo_model
 from .presets import Preset, resolve_model
 
 SUPPORTED_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
@@ -195,7 +195,7 @@ class StereoPipeline:
         return dtype_name(self.model.feature_dtype)
 
     def set_precision(self, precision: str) -> None:
-        """``auto`` (bfloat16 where this device runs it natively: AMX CPUs, bf16 GPUs), ``float32`` or
+        """``auto`` (bfloat16 where this device runs it natively: AVX-512 BF16 CPUs, bf16 GPUs), ``float32`` or
         ``bfloat16`` for the cost network's features and the volume's products (lrcr_ros/model/precision.py)."""
         self.model.feature_dtype = resolve_precision(precision, self.device)
 
@@ -276,7 +276,7 @@ class StereoPipeline:
 
     def _disparity_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int, every_step: bool,
                          guides: tuple[np.ndarray, np.ndarray], right_view: bool, timings: dict[str, float],
-                         features: Tensor | None = None) -> tuple[list[tuple[Tensor, ...]], int]:
+                         features: PairFeatures | None = None) -> tuple[list[tuple[Tensor, ...]], int]:
         """(disp_l, disp_r, att_l, att_r) at the working resolution, read out as configured, for every step or
         only the last one; and the number of steps run. ``guides``: both views in [0, 1] at that resolution.
         ``steps`` 0 reads out the LRCR's input volume instead of refining it (same read-out and filling).

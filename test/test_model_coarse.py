@@ -27,6 +27,18 @@ def test_pool_factor_brings_any_range_to_the_levels() -> None:
         CoarseConfig.from_dict({"min_pool": 3})
 
 
+@pytest.mark.parametrize("shape,factor,levels", [((1, 7, 5, 9), 2, 4), ((2, 20, 9, 13), 4, 8), ((1, 13, 6, 6), 1, 16),
+                                                 ((1, 96, 30, 41), 4, 32)])
+def test_compiled_pool_volume_equals_the_torch_one(shape, factor, levels) -> None:
+    """A channels-last float32 volume takes the compiled pass; a plain one the torch ops: the same values."""
+    torch.manual_seed(shape[1])
+    vol = torch.randn(*shape)
+    compiled = pool_volume(vol.contiguous(memory_format=torch.channels_last), factor, levels)
+    reference = pool_volume(vol.contiguous(), factor, levels)
+    assert compiled.is_contiguous() and compiled.shape == reference.shape
+    assert torch.equal(compiled, reference)
+
+
 def test_pool_volume_takes_the_group_minimum_and_the_block_mean() -> None:
     vol = torch.arange(4 * 2 * 4, dtype=torch.float32).view(1, 4, 2, 4)  # D=4, H=2, W=4
     out = pool_volume(vol, 2, 3)

@@ -8,10 +8,13 @@ import torch
 import torch.nn.functional as F
 
 from lrcr_ros.model.cost_net import CostNetSpec, MatchingCostNet, load_pretrained_mccnn
+from lrcr_ros.model import cost_volume
 from lrcr_ros.model.cost_volume import (
     cost_volumes, cropped_right_volume, decision_cost_volume, dot_cost_volume, dot_cost_volume_naive, INVALID_COST,
-    is_channels_last, right_volume_from_left,
+    is_channels_last, one_sided_cost_volumes, one_sided_layout, right_volume_from_left, two_sided_frame,
 )
+from lrcr_ros.model.stereo_model import StereoModel
+from lrcr_ros.presets import Preset
 
 torch.set_num_threads(1)
 
@@ -161,3 +164,88 @@ def test_cropped_volumes_equal_the_crop_of_the_full_ones_in_both_layouts() -> No
     torch.testing.assert_close(right_volume_from_left(plain, 1.0), full_r)
     with pytest.raises(ValueError, match="pad >= D - 1"):
         cropped_right_volume(full_l, dnum - 2)
+
+
+@pytest.mark.parametrize("width,dnum", [(37, 7), (50, 20), (10, 16), (480, 96), (61, 2)])
+def test_one_sided_layout_tiles_cover_every_column_the_volumes_read(width: int, dnum: int) -> None:
+    tile, cols = one_sided_layout(width, dnum)
+    assert tile >= dnum - 1 and cols % tile == 0
+    assert width + dnum - 1 <= cols < width + dnum - 1 + tile
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+@pytest.mark.parametrize("channels_last", [True, False])
+@pytest.mark.parametrize("b,width,dnum,extra", [(1, 37, 7, 0), (2, 50, 20, 0), (1, 10, 16, 3), (1, 45, 9, 5)])
+def test_one_sided_volumes_equal_the_two_sided_ones(dtype, channels_last, b, width, dnum, extra) -> None:
+    """The fused path (aligned tile products + the compiled read-out) gives exactly the values of the banded
+    product on the two-sided frame, cropped, for both views; features as wide as the layout or wider, in either
+    memory format."""
+    torch.manual_seed(width + dnum)
+    cols = one_sided_layout(width, dnum)[1] + extra
+    fmt = torch.channels_last if channels_last else torch.contiguous_format
+    left, right = (torch.randn(b, 8, 4, cols).to(dtype).contiguous(memory_format=fmt) for _ in range(2))
+    got_l, got_r = one_sided_cost_volumes(left, right, dnum, width)
+    both_l, both_r = two_sided_frame(left, right, dnum, width)
+    full = dot_cost_volume(both_l, both_r, dnum)
+    assert got_l.shape == got_r.shape == (b, dnum, 4, width)
+    assert is_channels_last(got_l) and is_channels_last(got_r) and got_l.dtype == torch.float32
+    assert torch.equal(got_l, full[..., dnum - 1: dnum - 1 + width])
+    assert torch.equal(got_r, cropped_right_volume(full, dnum - 1))
+    # the index relations themselves, on the one-sided columns: C_L(x, d) = -<L(x), R(x - d)>, C_R = C_L(x + d)
+    lf, rf = left.float(), right.float()
+    for x, d in [(0, dnum - 1), (width - 1, 0), (width // 2, dnum // 2)]:
+        want = -(lf[:, :, :, x] * rf[:, :, :, x - d + dnum - 1]).sum(1)
+        torch.testing.assert_close(got_l[:, d, :, x], want, rtol=0.02 if dtype == torch.bfloat16 else 1e-5,
+                                   atol=0.05 if dtype == torch.bfloat16 else 1e-5)
+        torch.testing.assert_close(got_r[:, d, :, x], -(lf[:, :, :, x + d] * rf[:, :, :, x + dnum - 1]).sum(1),
+                                   rtol=0.02 if dtype == torch.bfloat16 else 1e-5,
+                                   atol=0.05 if dtype == torch.bfloat16 else 1e-5)
+
+
+def test_one_sided_volumes_take_the_torch_path_with_gradients_and_check_their_inputs() -> None:
+    torch.manual_seed(1)
+    dnum, width = 5, 20
+    cols = one_sided_layout(width, dnum)[1]
+    left = torch.randn(1, 4, 3, cols, requires_grad=True)
+    right = torch.randn(1, 4, 3, cols)
+    vol_l, vol_r = one_sided_cost_volumes(left, right, dnum, width)
+    with torch.no_grad():
+        ref_l, ref_r = one_sided_cost_volumes(left.detach(), right, dnum, width)
+    torch.testing.assert_close(vol_l, ref_l)
+    torch.testing.assert_close(vol_r, ref_r)
+    (vol_l.sum() + vol_r.sum()).backward()
+    assert left.grad is not None and bool(left.grad.abs().sum() > 0)
+    with pytest.raises(ValueError, match="narrower"):
+        one_sided_cost_volumes(left.detach()[..., : width + dnum - 2], right[..., : width + dnum - 2], dnum, width)
+    with pytest.raises(ValueError, match="differ in shape"):
+        one_sided_cost_volumes(left.detach(), right[..., :-1], dnum, width)
+
+
+@pytest.mark.parametrize("head", ["fast", "hybrid"])
+def test_padded_model_volumes_equal_matching_on_images_padded_on_both_sides(head: str, monkeypatch) -> None:
+    """``pad_borders``: the one-sided layout (left image extended on its right, right image on its left) gives
+    the volumes of the two-sided one (both images extended by the range on both sides, matched, cropped); the
+    fast head takes the fused path."""
+    fused_calls = []
+    fused = cost_volume._fused_one_sided_volumes
+    monkeypatch.setattr(cost_volume, "_fused_one_sided_volumes", lambda *a, **k: fused_calls.append(1) or fused(*a, **k))
+    kind = "mccnn_fast" if head == "fast" else "highway_hybrid"
+    dnum = 9
+    preset = Preset.from_dict({"name": "p", "cost_network": {"kind": kind, "channels": 8}, "cost_head": head,
+                               "max_disparity": dnum, "scale": 1.0, "method": "wta", "pad_borders": True})
+    model = StereoModel(preset).eval()
+    torch.manual_seed(2)
+    left, right = torch.randn(1, 1, 6, 30), torch.randn(1, 1, 6, 30)
+    with torch.no_grad():
+        feats = model.features(left, right)
+        vol_l, vol_r = model.volumes_from_features(feats)
+        both = F.pad(torch.cat([left, right]), (dnum, dnum, 0, 0), mode="replicate")
+        ref = model.cost_net.features(both)
+        ref_l, ref_r = cost_volumes(model.cost_net, ref[:1], ref[1:], dnum, head, crop=dnum)
+    assert feats.right_lead == dnum - 1 and feats.width == 30
+    assert len(fused_calls) == (1 if head == "fast" else 0)
+    torch.testing.assert_close(vol_l, ref_l)
+    torch.testing.assert_close(vol_r, ref_r)
+    view_l, view_r = feats.views()
+    torch.testing.assert_close(view_l, ref[:1, ..., dnum:-dnum])
+    torch.testing.assert_close(view_r, ref[1:, ..., dnum:-dnum])

@@ -66,6 +66,11 @@ def pool_volume(volume: Tensor, factor: int, levels: int) -> Tensor:
     coarse_levels = -(-dnum // factor)
     if coarse_levels > levels:
         raise ValueError(f"{dnum} levels pooled by {factor} are {coarse_levels}, more than the {levels} the LRCR has")
+    if (numba is not None and volume.device.type == "cpu" and not volume.requires_grad
+            and volume.dtype == torch.float32 and volume.is_contiguous(memory_format=torch.channels_last)):
+        out = np.empty((b, levels, -(-h // factor), -(-w // factor)), np.float32)
+        _pool_volume_compiled(volume.permute(0, 2, 3, 1).numpy(), factor, coarse_levels, out)
+        return torch.from_numpy(out)
     worst = volume.amax(dim=1, keepdim=True)
     if factor > 1:
         extra = coarse_levels * factor - dnum
@@ -77,6 +82,37 @@ def pool_volume(volume: Tensor, factor: int, levels: int) -> Tensor:
     if coarse_levels < levels:
         volume = torch.cat([volume, worst.expand(-1, levels - coarse_levels, -1, -1)], 1)
     return volume.contiguous()
+
+
+def _pool_volume(hwd, factor, coarse_levels, out):  # pragma: no cover - runs compiled
+    """:func:`pool_volume` of a channels-last float32 volume ``hwd`` (B, H, W, D) in one pass, parallel over
+    coarse rows: per fine pixel the group minima and the worst cost, summed over each block in the order
+    ``avg_pool2d`` sums them (rows, then columns), divided by the block's pixel count."""
+    n_img, h, w, dnum = hwd.shape
+    levels, ch, cw = out.shape[1], out.shape[2], out.shape[3]
+    for job in numba.prange(n_img * ch):
+        n, cy = job // ch, job % ch
+        acc = np.zeros((cw, coarse_levels + 1), np.float32)
+        for y in range(cy * factor, min(h, cy * factor + factor)):
+            for x in range(w):
+                cx = x // factor
+                worst = hwd[n, y, x, 0]
+                for d in range(1, dnum):
+                    worst = max(worst, hwd[n, y, x, d])
+                for k in range(coarse_levels):
+                    lo = k * factor
+                    best = hwd[n, y, x, lo]
+                    for d in range(lo + 1, min(dnum, lo + factor)):
+                        best = min(best, hwd[n, y, x, d])
+                    acc[cx, k] += best
+                acc[cx, coarse_levels] += worst
+        rows = min(h, cy * factor + factor) - cy * factor
+        for cx in range(cw):
+            count = np.float32(rows * (min(w, cx * factor + factor) - cx * factor))
+            for k in range(coarse_levels):
+                out[n, k, cy, cx] = acc[cx, k] / count
+            for k in range(coarse_levels, levels):
+                out[n, k, cy, cx] = acc[cx, coarse_levels] / count
 
 
 def upsample_coarse_disparity(coarse: Tensor, factor: int, size: tuple[int, int]) -> Tensor:
@@ -147,4 +183,5 @@ def _guided_read_out(hwd, centre, radius, subpixel, out):  # pragma: no cover - 
 
 # compiled lazily on the first call and cached on disk (no fast-math: the values equal the torch path's)
 if numba is not None:
+    _pool_volume_compiled = numba.njit(parallel=True, cache=True)(_pool_volume)
     _guided_read_out_compiled = numba.njit(parallel=True, cache=True)(_guided_read_out)

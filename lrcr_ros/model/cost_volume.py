@@ -10,8 +10,14 @@ Costs are ``-similarity`` (lower is better). Entries whose partner pixel falls o
 """
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import Tensor
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a pinned requirement; the torch path is the fallback
+    numba = None
 
 from .cost_net import MatchingCostNet
 
@@ -119,6 +125,157 @@ def right_volume_from_left(left_volume: Tensor, invalid_cost: float) -> Tensor:
     return right
 
 
+
+def one_sided_layout(width: int, num_disparities: int) -> tuple[int, int]:
+    """(tile, feature width) of the one-sided layout of :func:`one_sided_cost_volumes` for images ``width``
+    wide: tiles of at least ``D - 1`` columns, as many as cover the ``W + D - 1`` left columns the two volumes
+    read, chosen to waste the fewest feature columns (weighed against the products' cost, which grows with
+    the tile)."""
+    lead = num_disparities - 1
+    span = width + lead
+    best = None
+    for tile in range(max(lead, 16), 2 * max(lead, 16) + 1):
+        n_tiles = -(-span // tile)
+        cost = n_tiles * tile + n_tiles * tile * tile / 2300.0  # feature columns + the products, as columns
+        if best is None or cost < best[0]:
+            best = (cost, tile, n_tiles * tile)
+    return best[1], best[2]
+
+
+def one_sided_cost_volumes(left: Tensor, right: Tensor, num_disparities: int, width: int,
+                           invalid_cost: float = 1.0) -> tuple[Tensor, Tensor]:
+    """Both views' fast-head volumes ``-<f_L, f_R>`` of images ``width`` wide, from features with one-sided
+    border padding: ``left`` column ``c`` is ``x = c`` (the left image extended on its right), ``right``
+    column ``c`` is ``x = c - (D - 1)`` (the right image extended on its left); both (B, C, H, Wf) with
+    ``Wf >= W + D - 1``. Every partner of a pixel then lies inside the other view's features (StereoSGBM's
+    border handling, :meth:`StereoModel.features`). Returns float32 (B, D, H, W) channels-last volumes.
+
+    CPU tensors without gradients take the fused path (:func:`_fused_one_sided_volumes`), others
+    :func:`dot_cost_volume` on the two-sided frame; the values are equal (tested).
+    """
+    lead = num_disparities - 1
+    if left.shape != right.shape:
+        raise ValueError(f"feature maps differ in shape: {tuple(left.shape)} vs {tuple(right.shape)}")
+    if left.shape[-1] < width + lead:
+        raise ValueError(f"one-sided features of {left.shape[-1]} columns are narrower than {width} + {lead}")
+    if numba is not None and left.device.type == "cpu" and not (left.requires_grad or right.requires_grad):
+        return _fused_one_sided_volumes(left, right, num_disparities, width)
+    both_l, both_r = two_sided_frame(left, right, num_disparities, width)
+    vol = dot_cost_volume(both_l, both_r, num_disparities, invalid_cost)
+    return crop_columns(vol, lead), cropped_right_volume(vol, lead)
+
+
+def two_sided_frame(left: Tensor, right: Tensor, num_disparities: int, width: int) -> tuple[Tensor, Tensor]:
+    """One-sided features (:func:`one_sided_cost_volumes`) -> both views over ``x = -(D-1) .. W + D - 2``,
+    zeros in the columns no kept entry reads: the frame :func:`cost_volumes` ``(crop=D-1)`` takes."""
+    lead = num_disparities - 1
+    both_l = torch.nn.functional.pad(left[..., : width + lead], (lead, 0))
+    both_r = torch.nn.functional.pad(right[..., : width + lead], (0, lead))
+    return both_l, both_r
+
+def _fused_one_sided_volumes(left: Tensor, right: Tensor, dnum: int, width: int,
+                             max_chunk_elements: int = 24_000_000) -> tuple[Tensor, Tensor]:
+    """:func:`one_sided_cost_volumes` as aligned tile products and one compiled pass that writes both volumes.
+
+    With tiles of ``T >= D - 1`` columns, the right columns a left tile ``k`` needs (``x - d``) lie in the
+    right tiles ``k`` and ``k + 1``. All tiles of a view form one flat batch (free for channels-last features
+    as wide as :func:`one_sided_layout` makes them; others are copied into that layout once): two batched
+    (T x C) @ (C x T) products, tile ``g`` with right tile ``g`` and ``g + 1``, give every similarity (the
+    second half of a row's last tile, which pairs with the next row, is never read). The compiled pass reads
+    the diagonals out of them straight into the left and the right channels-last volumes (no gather, crop
+    or skewed copy)."""
+    b, c, h, wf = left.shape
+    w = width
+    t, tiled = one_sided_layout(w, dnum)
+    row_tiles = tiled // t
+    lt, rt = (v.permute(0, 2, 3, 1) for v in (left, right))  # B,H,Wf,C: views of channels-last features
+    if wf != tiled or not (lt.is_contiguous() and rt.is_contiguous()):
+        lt, rt = (_tile_rows(v[:, :, : w + dnum - 1], tiled) for v in (lt, rt))
+    lt, rt = lt.reshape(-1, t, c), rt.reshape(-1, t, c).transpose(1, 2)  # (B H nT, T, C), (B H nT, C, T)
+    n_flat = lt.shape[0]
+    vol_l = torch.empty((b, h, w, dnum), dtype=torch.float32)
+    vol_r = torch.empty((b, h, w, dnum), dtype=torch.float32)
+    flat_l, flat_r = vol_l.view(b * h, w, dnum), vol_r.view(b * h, w, dnum)
+    rows = max(1, min(b * h, max_chunk_elements // max(1, row_tiles * 2 * t * t)))
+    for r0 in range(0, b * h, rows):
+        r1 = min(b * h, r0 + rows)
+        g0, g1 = r0 * row_tiles, r1 * row_tiles
+        prod = torch.empty((2, g1 - g0, t, t), dtype=left.dtype)
+        torch.bmm(lt[g0:g1], rt[g0:g1], out=prod[0])
+        g2 = min(g1, n_flat - 1)  # the very last tile has no g + 1 (its second half is never read)
+        torch.bmm(lt[g0:g2], rt[g0 + 1:g2 + 1], out=prod[1, : g2 - g0])
+        prod[1, g2 - g0:] = 0
+        prod = prod.view(2, r1 - r0, row_tiles, t, t)
+        out_l, out_r = flat_l[r0:r1].numpy(), flat_r[r0:r1].numpy()
+        if left.dtype == torch.bfloat16:
+            _band_volumes_bf16_compiled(prod.view(torch.int16).numpy().view(np.uint16), dnum, out_l, out_r)
+        else:
+            _band_volumes_compiled(prod.float().numpy(), dnum, out_l, out_r)
+    return vol_l.permute(0, 3, 1, 2), vol_r.permute(0, 3, 1, 2)
+
+
+def _tile_rows(hwc: Tensor, width: int) -> Tensor:
+    """A compact (B, H, width, C) copy of ``hwc`` (B, H, w <= width, C), zeros in the columns past ``w``."""
+    b, h, w, c = hwc.shape
+    out = hwc.new_empty((b, h, width, c))
+    out[:, :, :w] = hwc
+    out[:, :, w:] = 0
+    return out
+
+
+def _band_row(prod, dnum, out_l, out_r):  # pragma: no cover - runs compiled
+    """One image row. ``prod[s, k, i, j]`` = <left column k T + i, right column (k + s) T + j>, the right columns
+    counted from ``x - d = -(D-1)``; so the similarity of ``x = k T + i`` at level ``d`` is entry
+    ``i + D - 1 - d`` of tile ``k``'s two halves side by side. Writes ``out_l[x, d] = C_L(x, d)`` and
+    ``out_r[x, d] = C_L(x + d, d)``, negated (costs are -similarity); no division or branch per entry."""
+    t = prod.shape[2]
+    w = out_l.shape[0]
+    for x in range(w):
+        k = x // t
+        i = x - k * t
+        split = i + dnum - t  # d < split: j = i + D - 1 - d >= T, the second half
+        for d in range(max(split, 0)):
+            out_l[x, d] = -prod[1, k, i, i + dnum - 1 - d - t]
+        for d in range(max(split, 0), dnum):
+            out_l[x, d] = -prod[0, k, i, i + dnum - 1 - d]
+        # C_L(x + d, d): tile k while x + d < (k + 1) T, where j = i + D - 1 is fixed; then tile k + 1, j - T
+        j = i + dnum - 1
+        edge = min(t - i, dnum)
+        s, jj = (1, j - t) if j >= t else (0, j)
+        for d in range(edge):
+            out_r[x, d] = -prod[s, k, i + d, jj]
+        j -= t
+        s, jj = (1, j - t) if j >= t else (0, j)
+        for d in range(edge, dnum):
+            out_r[x, d] = -prod[s, k + 1, i + d - t, jj]
+
+
+def _band_volumes(prod, dnum, out_l, out_r):  # pragma: no cover - runs compiled
+    """:func:`_band_row` for every row (parallel); ``prod`` (2, rows, tiles, T, T) float32."""
+    for y in numba.prange(out_l.shape[0]):
+        _band_row_compiled(prod[:, y], dnum, out_l[y], out_r[y])
+
+
+def _band_volumes_bf16(prod, dnum, out_l, out_r):  # pragma: no cover - runs compiled
+    """:func:`_band_volumes` for bfloat16 products given as their uint16 bit patterns (widened exactly)."""
+    _, rows, tiles, t, _ = prod.shape
+    n = tiles * t * t
+    for y in numba.prange(rows):
+        bits = np.empty((2, n), np.uint32)
+        for s in range(2):
+            src = prod[s, y].reshape(n)
+            for e in range(n):
+                bits[s, e] = np.uint32(src[e]) << 16
+        _band_row_compiled(bits.view(np.float32).reshape((2, tiles, t, t)), dnum, out_l[y], out_r[y])
+
+
+# compiled lazily on the first call and cached on disk
+if numba is not None:
+    _band_row_compiled = numba.njit(cache=True)(_band_row)
+    _band_volumes_compiled = numba.njit(parallel=True, cache=True)(_band_volumes)
+    _band_volumes_bf16_compiled = numba.njit(parallel=True, cache=True)(_band_volumes_bf16)
+
+
 def decision_cost_volume(
     net: MatchingCostNet, left: Tensor, right: Tensor, num_disparities: int, invalid_cost: float = 0.0,
     max_chunk_elements: int = 16_000_000,
@@ -142,6 +299,17 @@ def decision_cost_volume(
 INVALID_COST = {"fast": 1.0, "decision": 0.0, "hybrid": 0.5}
 
 
+def resolve_head(net: MatchingCostNet, head: str) -> str:
+    """``auto`` -> the decision head when the network has one (hybrid if it also normalises its features,
+    as highway hybrid does), else fast; other names are checked and returned."""
+    if head == "auto":
+        head = "decision" if net.decision is not None and not net.normalises_features else (
+            "hybrid" if net.decision is not None else "fast")
+    if head not in INVALID_COST:
+        raise ValueError(f"unknown cost head {head!r}; expected fast, decision, hybrid or auto")
+    return head
+
+
 def cost_volumes(
     net: MatchingCostNet, left_features: Tensor, right_features: Tensor, num_disparities: int, head: str = "auto",
     crop: int = 0,
@@ -154,11 +322,7 @@ def cost_volumes(
     fast and the decision costs; ``auto`` uses the decision head when the network has one (MC-CNN accurate,
     highway hybrid) and the fast head otherwise.
     """
-    if head == "auto":
-        head = "decision" if net.decision is not None and not net.normalises_features else (
-            "hybrid" if net.decision is not None else "fast")
-    if head not in INVALID_COST:
-        raise ValueError(f"unknown cost head {head!r}; expected fast, decision, hybrid or auto")
+    head = resolve_head(net, head)
     if head == "fast":
         left_vol = dot_cost_volume(left_features, right_features, num_disparities, INVALID_COST["fast"])
     else:

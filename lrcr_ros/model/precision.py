@@ -2,9 +2,10 @@
 
 ``float32`` everywhere is the reference. ``bfloat16`` runs the feature tower and the banded products of
 :func:`~lrcr_ros.model.cost_volume.dot_cost_volume` in bfloat16 (float32 accumulation inside the products),
-channels-last; the volumes, SGM, the LRCR and the post-processing stay float32. On CPUs with AMX tiles (Intel
-Sapphire Rapids and later) oneDNN runs those convolutions about 8 times faster than in float32; elsewhere
-bfloat16 is emulated and slower, so ``auto`` picks it only where it is fast. The LRCR stays float32: its small
+channels-last; the volumes, SGM, the LRCR and the post-processing stay float32. On CPUs with AVX-512 BF16
+oneDNN runs those convolutions natively: about 8 times faster than in float32 with AMX tiles (Intel Sapphire
+Rapids and later), about 3 times on AVX-512 BF16 alone (AMD Zen 4 EPYC, measured in docs/research.md); elsewhere
+bfloat16 is emulated and slower, so ``auto`` picks it only where it is native. The LRCR stays float32: its small
 convolutions gain nothing from bfloat16 on a CPU (measured in docs/research.md).
 """
 from __future__ import annotations
@@ -21,7 +22,7 @@ if TYPE_CHECKING:  # torch is imported where it is used, so the CLI can name PRE
 
 PRECISIONS = ("auto", "float32", "bfloat16")
 PRECISION_HELP = ("number format of the cost network's features: auto (bfloat16 where the device runs it natively: "
-                  "AMX CPUs, bf16 GPUs; else float32), float32 or bfloat16")
+                  "CPUs with AVX-512 BF16, bf16 GPUs; else float32), float32 or bfloat16")
 
 
 def add_precision_argument(parser: argparse.ArgumentParser) -> None:
@@ -31,7 +32,7 @@ def add_precision_argument(parser: argparse.ArgumentParser) -> None:
 
 def bfloat16_is_fast(device: torch.device | str) -> bool:
     """Whether bfloat16 convolutions and matrix products are native on ``device``: a CUDA GPU that supports
-    bfloat16, or a CPU with AMX tiles and AVX-512 BF16."""
+    bfloat16, or a CPU with AVX-512 BF16 (with or without AMX tiles)."""
     import torch
 
     device = torch.device(device)
@@ -39,8 +40,7 @@ def bfloat16_is_fast(device: torch.device | str) -> bool:
         return bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
     cpu = getattr(torch, "cpu", None)
     try:
-        return bool(torch.backends.mkldnn.is_available() and cpu._is_amx_tile_supported()
-                    and cpu._is_avx512_bf16_supported())
+        return bool(torch.backends.mkldnn.is_available() and cpu._is_avx512_bf16_supported())
     except AttributeError:  # a torch build without these probes: assume emulated
         return False
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -14,7 +15,8 @@ from ..presets import Preset
 from .cost_net import MCCNN_CHANNELS, CostNetSpec, MatchingCostNet, load_pretrained_mccnn
 from .cbca import CBCAConfig, cross_aggregate_pair
 from .coarse import CoarseConfig, pool_volume
-from .cost_volume import cost_volumes
+from .cost_volume import (INVALID_COST, cost_volumes, one_sided_cost_volumes, one_sided_layout, resolve_head,
+                          two_sided_frame)
 from .lrcr import LRCR, LRCRConfig, LRCROutput
 from .sgm import SGMConfig, sgm_aggregate
 
@@ -76,6 +78,22 @@ def check_trained_lrcr_settings(preset: Preset, ckpt: dict, path: Path) -> None:
                          f"gives it: {'; '.join(diff)}; set them in the preset's lrcr: as the checkpoint has")
 
 
+@dataclass(frozen=True)
+class PairFeatures:
+    """Cost-network features of the left views then the right views (stacked on dim 0) and where they sit:
+    column ``c`` of a left map is image column ``x = c``, of a right map ``x = c - right_lead``; the images are
+    ``width`` columns wide (``right_lead`` > 0: the one-sided border padding of :meth:`StereoModel.features`)."""
+
+    maps: Tensor
+    width: int
+    right_lead: int = 0
+
+    def views(self) -> tuple[Tensor, Tensor]:
+        """Both views' maps as (B, C, H, W) views over the image columns ``0 .. W-1``."""
+        b, w, lead = self.maps.shape[0] // 2, self.width, self.right_lead
+        return self.maps[:b, ..., :w], self.maps[b:, ..., lead:lead + w]
+
+
 class StereoModel(nn.Module):
     """Standardised gray images at working resolution -> cost volumes -> (SGM) -> LRCR (or none, for WTA)."""
 
@@ -102,36 +120,36 @@ class StereoModel(nn.Module):
         ranged.preset = preset
         return ranged
 
-    @property
-    def border_padding(self) -> int:
-        """Columns replicated on each side before matching (``pad_borders``): the disparity range."""
-        return self.num_disparities if self.preset.pad_borders else 0
-
     def volumes(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
         """(B, 1, h, w) standardised images -> both views' (B, D, h, w) cost volumes (one feature pass a view),
         aggregated when the preset asks for it."""
         vol_l, vol_r, _ = self.volumes_and_features(left, right)
         return vol_l, vol_r
 
-    def volumes_and_features(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    def volumes_and_features(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor, PairFeatures]:
         """:meth:`volumes`, and the features they were computed from (left views, then right views)."""
         feats = self.features(left, right)
         vol_l, vol_r = self.volumes_from_features(feats)
         return (*self.aggregate(vol_l, vol_r, left, right), feats)
 
-    def features(self, left: Tensor, right: Tensor) -> Tensor:
-        """Features of the left then the right images, stacked on dim 0.
+    def features(self, left: Tensor, right: Tensor) -> PairFeatures:
+        """Features of the left then the right images, one tower pass for both.
 
-        With ``pad_borders`` both images are first extended by the disparity range on each side (border columns
-        replicated), as OpenCV's StereoSGBM users do: pixels whose partner lies outside the other image then get
+        With ``pad_borders`` the images are first extended by replicating their border columns, as OpenCV's
+        StereoSGBM users do: the left image on its right and the right image on its left, by at least the
+        disparity range less one (:func:`~.cost_volume.one_sided_layout`). Every pixel's partner at every
+        level then lies inside the other view: pixels whose partner falls outside the other image get
         ordinary, uninformative costs instead of a forbidden range, and aggregation carries the disparity of
-        their neighbours into them. :meth:`volumes_from_features` crops the padding off again.
+        their neighbours into them.
         """
-        images = torch.cat([left, right], 0)
-        pad = self.border_padding
-        if pad:
-            images = F.pad(images, (pad, pad, 0, 0), mode="replicate")
-        return self.cost_net.features(images, self.feature_dtype)
+        w = left.shape[-1]
+        if not self.preset.pad_borders:
+            return PairFeatures(self.cost_net.features(torch.cat([left, right], 0), self.feature_dtype), w)
+        lead = self.num_disparities - 1
+        _, width = one_sided_layout(w, self.num_disparities)
+        images = torch.cat([F.pad(left, (0, width - w, 0, 0), mode="replicate"),
+                            F.pad(right, (lead, width - w - lead, 0, 0), mode="replicate")], 0)
+        return PairFeatures(self.cost_net.features(images, self.feature_dtype), w, lead)
 
     @property
     def aggregates(self) -> bool:
@@ -148,11 +166,16 @@ class StereoModel(nn.Module):
         agg = sgm_aggregate(torch.cat([vol_l, vol_r], 0), self.aggregation, torch.cat([left, right], 0))
         return agg[:b], agg[b:]
 
-    def volumes_from_features(self, features: Tensor) -> tuple[Tensor, Tensor]:
-        """Features of the left views then the right views, stacked on dim 0 -> both views' cost volumes."""
-        b = features.shape[0] // 2
-        return cost_volumes(self.cost_net, features[:b], features[b:], self.num_disparities, self.preset.cost_head,
-                            crop=self.border_padding)
+    def volumes_from_features(self, features: PairFeatures) -> tuple[Tensor, Tensor]:
+        """Both views' features (:meth:`features`) -> both views' (B, D, H, W) cost volumes."""
+        b, dnum, head = features.maps.shape[0] // 2, self.num_disparities, self.preset.cost_head
+        left, right = features.maps[:b], features.maps[b:]
+        if not features.right_lead:
+            return cost_volumes(self.cost_net, left, right, dnum, head)
+        if resolve_head(self.cost_net, head) == "fast":
+            return one_sided_cost_volumes(left, right, dnum, features.width, INVALID_COST["fast"])
+        return cost_volumes(self.cost_net, *two_sided_frame(left, right, dnum, features.width), dnum, head,
+                            crop=features.right_lead)
 
     @property
     def pool_factor(self) -> int:
@@ -166,25 +189,21 @@ class StereoModel(nn.Module):
         f, k = self.pool_factor, self.coarse.levels
         return pool_volume(vol_l, f, k), pool_volume(vol_r, f, k)
 
-    def lrcr_context(self, features: Tensor) -> tuple[Tensor, Tensor] | tuple[None, None]:
-        """Features of the left views then the right views (as :meth:`features` returns them) -> each view's
-        context at the LRCR's resolution (border padding cropped, pooled by :attr:`pool_factor`, scaled to unit
-        mean square); (None, None) when the LRCR takes none."""
+    def lrcr_context(self, features: PairFeatures) -> tuple[Tensor, Tensor] | tuple[None, None]:
+        """Both views' features (:meth:`features`) -> each view's context at the LRCR's resolution (border
+        padding cropped, pooled by :attr:`pool_factor`, scaled to unit mean square); (None, None) when the
+        LRCR takes none."""
         if self.lrcr is None or not self.lrcr.cfg.context_channels:
             return None, None
         c = self.lrcr.cfg.context_channels
-        if features.shape[1] != c:
-            raise InputError(f"the LRCR takes {c} context channels but the cost network gives {features.shape[1]}")
-        pad = self.border_padding
-        if pad:
-            features = features[..., pad:-pad]
+        views = features.views()
+        if views[0].shape[1] != c:
+            raise InputError(f"the LRCR takes {c} context channels but the cost network gives {views[0].shape[1]}")
         f = self.pool_factor
         if f > 1:  # pooled in the features' own dtype (float accumulation), then float32: 1 / f^2 of the copy
-            features = F.avg_pool2d(features, f, ceil_mode=True)
-        features = features.float()
-        features = features * (c ** 0.5 if self.cost_net.normalises_features else 1.0)
-        b = features.shape[0] // 2
-        return features[:b].contiguous(), features[b:].contiguous()
+            views = tuple(F.avg_pool2d(v, f, ceil_mode=True) for v in views)
+        gain = c ** 0.5 if self.cost_net.normalises_features else 1.0
+        return tuple((v.float() * gain).contiguous() for v in views)
 
     def refine(self, vol_l: Tensor, vol_r: Tensor, steps: int | None = None,
                early_exit: float | None = None, keep_costs: bool = True,
