@@ -96,10 +96,13 @@ def test_compiled_guided_read_out_equals_the_torch_one_in_both_layouts() -> None
     assert guided_disparity(vol.requires_grad_(), guide, 2).requires_grad  # gradients: the torch path
 
 
-def test_compiled_sgm_equals_the_torch_recurrence() -> None:
+@pytest.mark.parametrize("shape", [(2, 9, 7, 11), (1, 5, 6, 37), (1, 3, 1, 20), (1, 4, 5, 1), (1, 1, 4, 6)])
+def test_compiled_sgm_equals_the_torch_recurrence(shape) -> None:
+    """Also where the vertical paths run in several bands of columns (the last one partial), and on single
+    rows, single columns and a single level."""
     torch.manual_seed(0)
-    cost = torch.rand(2, 9, 7, 11)
-    guide = torch.randn(2, 1, 7, 11)
+    cost = torch.rand(*shape)
+    guide = torch.randn(shape[0], 1, *shape[2:])
     for cfg in (SGMConfig(enabled=True, p1=0.2, p2=1.0, gradient_scale=0.5), SGMConfig(enabled=True, p1=0.1, p2=2.0)):
         ref = sgm_aggregate_torch(cost, cfg, guide)
         assert torch.allclose(sgm_aggregate_compiled(cost, cfg, guide), ref, atol=1e-5)

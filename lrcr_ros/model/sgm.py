@@ -104,9 +104,23 @@ def sgm_aggregate_compiled(cost: Tensor, cfg: SGMConfig, guide: Tensor | None = 
     return torch.from_numpy(total).permute(0, 3, 1, 2).to(cost.dtype)  # (B, D, H, W), channels-last memory
 
 
-def _path_step(prev, cur, cost, total, p1, p2, pmin):  # pragma: no cover - runs compiled
-    """One pixel of a path: ``cur = cost + min(prev, prev(d +- 1) + p1, pmin + p2) - pmin``, added to ``total``;
-    returns ``min(cur)``. All arrays are the (D,) vectors of that pixel."""
+def _add_path(total, values, mode):  # pragma: no cover - runs compiled
+    """``total`` (D,) takes one path's ``values``: ``mode`` 0 assigns them (the first path: no zeroed array to
+    add to), 1 adds them, 2 adds them and takes the mean of the four paths (``* 0.25``, the last path)."""
+    if mode == 0:
+        for d in range(total.shape[0]):
+            total[d] = values[d]
+    elif mode == 1:
+        for d in range(total.shape[0]):
+            total[d] += values[d]
+    else:
+        for d in range(total.shape[0]):
+            total[d] = (total[d] + values[d]) * np.float32(0.25)
+
+
+def _path_step(prev, cur, cost, p1, p2, pmin):  # pragma: no cover - runs compiled
+    """One pixel of a path: ``cur = cost + min(prev, prev(d +- 1) + p1, pmin + p2) - pmin``; returns
+    ``min(cur)``. All arrays are the (D,) vectors of that pixel."""
     dnum = prev.shape[0]
     new_min = np.float32(np.inf)
     for d in range(dnum):
@@ -117,48 +131,82 @@ def _path_step(prev, cur, cost, total, p1, p2, pmin):  # pragma: no cover - runs
             v = min(v, prev[d + 1] + p1)
         nv = cost[d] + v - pmin
         cur[d] = nv
-        total[d] += nv
         new_min = min(new_min, nv)
     return new_min
 
 
-def _scan_line(cost, pen, total, p1):  # pragma: no cover - runs compiled
+def _scan_line(cost, pen, total, p1, first_mode, second_mode):  # pragma: no cover - runs compiled
     """Both directions along one scanline: ``cost``, ``total``: (L, D) views of one row or column; ``pen[i]``:
-    P2 of stepping between i - 1 and i."""
+    P2 of stepping between i - 1 and i; each direction enters ``total`` by :func:`_add_path` with its mode."""
     length, dnum = cost.shape
     prev = np.empty(dnum, np.float32)
     cur = np.empty(dnum, np.float32)
     for direction in range(2):
+        mode = first_mode if direction == 0 else second_mode
         i = 0 if direction == 0 else length - 1
         prev[:] = cost[i]
-        total[i] += prev
+        _add_path_compiled(total[i], prev, mode)
         pmin = prev.min()
         for _ in range(length - 1):
             p2 = pen[i + 1] if direction == 0 else pen[i]
             i = i + 1 if direction == 0 else i - 1
-            pmin = _path_step_compiled(prev, cur, cost[i], total[i], p1, p2, pmin)
+            pmin = _path_step_compiled(prev, cur, cost[i], p1, p2, pmin)
+            _add_path_compiled(total[i], cur, mode)
+            prev, cur = cur, prev
+
+
+def _column_band(cost, pen, total, p1, x0, x1):  # pragma: no cover - runs compiled
+    """The top-down then bottom-up paths of the columns ``x0 .. x1 - 1`` (cost, total: (H, W, D) of one
+    image), row by row: every column's path advances one row at a time, so the volume is read in row order
+    (contiguous runs of ``(x1 - x0) D`` values) instead of one column at a time. Same recurrence and order of
+    additions as :func:`_scan_line` (modes 1 and 2 of :func:`_add_path`)."""
+    h = cost.shape[0]
+    dnum = cost.shape[2]
+    n = x1 - x0
+    prev = np.empty((n, dnum), np.float32)
+    cur = np.empty((n, dnum), np.float32)
+    pmin = np.empty(n, np.float32)
+    for direction in range(2):
+        mode = 1 if direction == 0 else 2
+        y = 0 if direction == 0 else h - 1
+        for j in range(n):
+            prev[j] = cost[y, x0 + j]
+            _add_path_compiled(total[y, x0 + j], prev[j], mode)
+            pmin[j] = prev[j].min()
+        for _ in range(h - 1):
+            p2_row = y + 1 if direction == 0 else y
+            y = y + 1 if direction == 0 else y - 1
+            for j in range(n):
+                pmin[j] = _path_step_compiled(prev[j], cur[j], cost[y, x0 + j], p1, pen[p2_row, x0 + j], pmin[j])
+                _add_path_compiled(total[y, x0 + j], cur[j], mode)
             prev, cur = cur, prev
 
 
 def _four_paths(cost, pen_x, pen_y, p1):  # pragma: no cover - runs compiled
     """(N, H, W, D) cost, (N, H, W) penalties -> mean over the 4 paths, (N, H, W, D) float32.
-    ``pen_x[n, y, x]``: P2 of stepping between x - 1 and x; ``pen_y`` likewise between rows."""
+    ``pen_x[n, y, x]``: P2 of stepping between x - 1 and x; ``pen_y`` likewise between rows. The paths are
+    summed in the order left-to-right, right-to-left, top-down, bottom-up, then scaled by 1/4, written into
+    the result as they come (no zeroed array, no separate scaling pass: the volume is large)."""
     n_img, h, w, _ = cost.shape
-    total = np.zeros(cost.shape, np.float32)
+    total = np.empty(cost.shape, np.float32)
     for job in numba.prange(n_img * h):  # rows
         n, y = job // h, job % h
-        _scan_line_compiled(cost[n, y], pen_x[n, y], total[n, y], p1)
-    for job in numba.prange(n_img * w):  # columns
-        n, x = job // w, job % w
-        _scan_line_compiled(cost[n, :, x], pen_y[n, :, x], total[n, :, x], p1)
-    return total * np.float32(0.25)
+        _scan_line_compiled(cost[n, y], pen_x[n, y], total[n, y], p1, 0, 1)
+    band = 16  # columns advanced together by the vertical paths
+    n_bands = -(-w // band)
+    for job in numba.prange(n_img * n_bands):
+        n, k = job // n_bands, job % n_bands
+        _column_band_compiled(cost[n], pen_y[n], total[n], p1, k * band, min(w, k * band + band))
+    return total
 
 
 # compiled lazily on the first call; module-level functions (no closures), so numba's on-disk cache is reused by
 # the next process instead of compiling again (seconds at every start)
 if numba is not None:
+    _add_path_compiled = numba.njit(fastmath=True, cache=True)(_add_path)
     _path_step_compiled = numba.njit(fastmath=True, cache=True)(_path_step)
     _scan_line_compiled = numba.njit(fastmath=True, cache=True)(_scan_line)
+    _column_band_compiled = numba.njit(fastmath=True, cache=True)(_column_band)
     _four_paths_compiled = numba.njit(parallel=True, fastmath=True, cache=True)(_four_paths)
 
 
