@@ -7,7 +7,7 @@ import torch
 
 from lrcr_ros.errors import InputError
 from lrcr_ros.model import precision
-from lrcr_ros.model.cost_net import CostNetSpec, MatchingCostNet
+from lrcr_ros.model.cost_net import CostNetSpec, MatchingCostNet, normalise_low_precision
 from lrcr_ros.model.cost_volume import dot_cost_volume, dot_cost_volume_naive, is_channels_last
 from lrcr_ros.model.precision import LowPrecisionCopy, resolve_precision
 
@@ -40,6 +40,24 @@ def test_bfloat16_features_match_float32_and_are_channels_last():
     assert float((low.float() - ref).abs().max()) < 0.03
     cos = (low.float() * ref).sum(1)
     assert float(cos.min()) > 0.995 and float((cos - 1).abs().mean()) < 3e-3
+
+
+def test_compiled_bfloat16_normalisation_rounds_as_torch_does():
+    """The compiled pass (channels-last bfloat16) against torch's ops (the same features, contiguous): equal
+    but for the rare quotient whose float32 norm rounded differently, and then by one bfloat16 unit."""
+    torch.manual_seed(3)
+    feats = (torch.randn(2, 64, 30, 41) * torch.rand(2, 1, 30, 41) * 3).bfloat16()
+    feats[0, :, 0, 0] = 0  # a zero vector: the 1e-12 floor, as F.normalize's
+    compiled = normalise_low_precision(feats.contiguous(memory_format=torch.channels_last))
+    reference = normalise_low_precision(feats.contiguous())
+    assert compiled.dtype == torch.bfloat16 and compiled.is_contiguous(memory_format=torch.channels_last)
+    differ = compiled.float() != reference.float()
+    assert float(differ.float().mean()) < 1e-3
+    ulp = reference.float().abs() * 2.0 ** -7
+    assert bool(((compiled.float() - reference.float()).abs() <= ulp + 1e-30).all())
+    assert bool((compiled[0, :, 0, 0] == 0).all())
+    norms = compiled.float().norm(dim=1)[feats.float().norm(dim=1) > 0]
+    assert float((norms - 1).abs().max()) < 0.02
 
 
 def test_dot_cost_volume_in_bfloat16_matches_the_float32_reference():

@@ -19,11 +19,17 @@ import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from .precision import LowPrecisionCopy
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a pinned requirement; the torch ops are the fallback
+    numba = None
 
 RECEPTIVE_RADIUS = 5  # five unpadded 3x3 convolutions
 
@@ -177,9 +183,8 @@ class MatchingCostNet(nn.Module):
             return F.normalize(feats, p=2, dim=1) if self.normalises_features else feats
         tower = self._low_precision.get(self.features_net, dtype, padded.device)
         feats = tower(padded.to(dtype).contiguous(memory_format=torch.channels_last))
-        if self.normalises_features:  # the norm accumulated in float32, as F.normalize's (eps 1e-12)
-            norm = torch.linalg.vector_norm(feats, dim=1, keepdim=True, dtype=torch.float32).clamp_min(1e-12)
-            feats = feats / norm.to(dtype)
+        if self.normalises_features:
+            return normalise_low_precision(feats)
         return feats
 
     def patch_features(self, patches: Tensor) -> Tensor:
@@ -223,3 +228,45 @@ def load_pretrained_mccnn(kind: str = "mccnn_fast", path: str | Path | None = No
     state = raw["model"] if isinstance(raw, dict) and "model" in raw else raw
     net.load_state_dict(convert_mccnn_state_dict(state), strict=True)
     return net
+
+
+def normalise_low_precision(feats: Tensor) -> Tensor:
+    """bfloat16 (B, C, H, W) features divided by their L2 norm over C: the norm accumulated in float32 and
+    floored at 1e-12 as F.normalize's, rounded to bfloat16, each quotient rounded to bfloat16 as torch's
+    bfloat16 division does. Channels-last CPU features without gradients take one compiled pass
+    (:func:`_normalise_bf16`; the norm's float32 sum may round differently in its last bit, which changes
+    a bfloat16 quotient rarely and by one unit: tested); others torch's ops."""
+    if (numba is not None and feats.dtype == torch.bfloat16 and feats.device.type == "cpu"
+            and not feats.requires_grad and feats.is_contiguous(memory_format=torch.channels_last)):
+        hwc = feats.permute(0, 2, 3, 1)
+        out = torch.empty_like(hwc)
+        bits = lambda t: t.view(torch.int16).numpy().view(np.uint16)  # noqa: E731
+        _normalise_bf16_compiled(bits(hwc).reshape(-1, hwc.shape[-1]), bits(out).reshape(-1, hwc.shape[-1]))
+        return out.permute(0, 3, 1, 2)
+    norm = torch.linalg.vector_norm(feats, dim=1, keepdim=True, dtype=torch.float32).clamp_min(1e-12)
+    return feats / norm.to(feats.dtype)
+
+
+def _normalise_bf16(src, out):  # pragma: no cover - runs compiled
+    """``src``, ``out``: (N, C) bfloat16 bit patterns (uint16) of N pixels; parallel over pixels."""
+    n, c = src.shape
+    for p in numba.prange(n):
+        vals = np.empty(c + 1, np.uint32)
+        for k in range(c):
+            vals[k] = np.uint32(src[p, k]) << 16
+        f = vals.view(np.float32)
+        acc = np.float32(0.0)
+        for k in range(c):
+            acc += f[k] * f[k]
+        f[c] = max(np.float32(np.sqrt(acc)), np.float32(1e-12))
+        u = vals[c]  # the norm rounded to bfloat16 (to nearest, ties to even)
+        vals[c] = ((u + np.uint32(0x7FFF) + ((u >> 16) & np.uint32(1))) >> 16) << 16
+        norm = f[c]
+        for k in range(c):
+            f[k] = f[k] / norm
+            u = vals[k]
+            out[p, k] = np.uint16((u + np.uint32(0x7FFF) + ((u >> 16) & np.uint32(1))) >> 16)
+
+
+if numba is not None:
+    _normalise_bf16_compiled = numba.njit(parallel=True, cache=True)(_normalise_bf16)
