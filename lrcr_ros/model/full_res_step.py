@@ -104,13 +104,16 @@ def _box_mean_replicated(a, window, out):  # pragma: no cover - runs compiled
             rows[y, x] = acc
             acc += a[y, min(x + window + 1, w - 1)] - a[y, max(x - window, 0)]
     area = (2 * window + 1) ** 2
-    for x in range(w):
-        acc = 0.0
-        for i in range(-window, window + 1):
-            acc += rows[min(max(i, 0), h - 1), x]
-        for y in range(h):
-            out[y, x] = acc / area
-            acc += rows[min(y + window + 1, h - 1), x] - rows[max(y - window, 0), x]
+    acc = np.zeros(w, np.float64)  # the vertical pass row by row: every column's running sum advances together
+    for i in range(-window, window + 1):
+        src = rows[min(max(i, 0), h - 1)]
+        for x in range(w):
+            acc[x] += src[x]
+    for y in range(h):
+        enter, leave = rows[min(y + window + 1, h - 1)], rows[max(y - window, 0)]
+        for x in range(w):
+            out[y, x] = acc[x] / area
+            acc[x] += enter[x] - leave[x]
 
 
 def _zncc_offsets(target, source, disparity, offsets, window, sign, mean_t, var_t):  # pragma: no cover
