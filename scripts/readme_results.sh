@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # The README's results on the committed weights: the benchmark (default, fast and the WTA baselines against
-# StereoSGBM at the same range, 640x480), the real pairs of ../shared/realdev per domain (SGBM, default, fast and
-# both at --steps 0, each pair at its own range), Motorcycle (every step of default and fast, t = 0 the
-# refinement skipped, beside the raw MC-CNN WTA and SGBM), and default and fast again with the cost network in
-# float32 (what a CPU without AMX runs; on this machine auto picks bfloat16), and the scale trade of the
-# presets table (config/examples/). Run it on an otherwise idle machine (stop any training
+# StereoSGBM at the same range, 640x480; default and fast again with 9 runs each for the latency row), the
+# real pairs of ../shared/realdev per domain (SGBM, default, fast and both at --steps 0, each pair at its own
+# range), Motorcycle (every step of default and fast, t = 0 the refinement skipped, beside the raw MC-CNN WTA
+# and SGBM), default and fast again with the cost network in float32 (what a CPU without AVX-512 BF16 runs;
+# where it has it, auto picks bfloat16), and the scale trade of the presets table (config/examples/). Run it on an otherwise idle machine (stop any training
 # first: the benchmark times are wall times).
 #   bash scripts/readme_results.sh [OUT]      (default OUT=out/results; REALDEV=../shared/realdev)
 set -euo pipefail
@@ -14,6 +14,10 @@ OUT=${1:-out/results}
 REALDEV=${REALDEV:-../shared/realdev}
 $PY -m lrcr_ros benchmark --presets default,fast,mccnn_sgm,mccnn_wta --sizes 320x240,640x480,1242x375 \
     --steps-preset default --threads 2 --output "$OUT/benchmark"
+# the README's latency row: default and fast at 640x480 again, 9 timed runs each (this host's timings vary
+# between runs by a fifth or more; the median of 9 is steadier than that of the sweep's 3)
+$PY -m lrcr_ros benchmark --presets default,fast --sizes 640x480 --runs 9 --budget-s 20 --threads 2 \
+    --cold-start none --no-scaling --output "$OUT/benchmark_headline"
 $PY -m lrcr_ros evaluate --dataset pairs --root "$REALDEV" --model default --model fast --threads 2 \
     --output "$OUT/pairs"
 $PY -m lrcr_ros evaluate --dataset motorcycle --rows mccnn_wta --model default --model fast --threads 2 \
