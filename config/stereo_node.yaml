@@ -35,6 +35,7 @@
     #   lr_check: false
     #   lr_threshold: 1.0
     #   lr_fill: background       # or weighted_median
+    #   attention_fill: 0.0       # 0..0.99, 0 off; 0.5 in default and fast: attention above it is refilled too
     #   full_res_step: false      # true in fast
     #   median: true
     #   bilateral: true

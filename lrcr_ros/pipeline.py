@@ -336,14 +336,16 @@ class StereoPipeline:
     def _lr_fill(self, d_l: Tensor, d_r: Tensor, a_l: Tensor, a_r: Tensor, guides: tuple[np.ndarray, np.ndarray],
                  right_view: bool = True, timings: dict[str, float] | None = None) -> tuple[Tensor, ...]:
         """The left-right check and the filling of the left view (and the right one when ``right_view``), when
-        switched on."""
+        switched on; with ``attention_fill`` also the pixels whose attention exceeds it."""
         pp = self.postprocess
         if not pp.lr_check:
             return d_l, d_r, a_l, a_r
         t = time.perf_counter()
         i_l, i_r = induced_disparities(d_l, d_r)
-        fill_l = left_right_fill(d_l, i_l, pp.lr_threshold, "left", guides[0], pp)
-        fill_r = left_right_fill(d_r, i_r, pp.lr_threshold, "right", guides[1], pp) if right_view else d_r
+        tau = pp.attention_fill
+        also_l, also_r = (a_l > tau, a_r > tau) if tau > 0 else (None, None)
+        fill_l = left_right_fill(d_l, i_l, pp.lr_threshold, "left", guides[0], pp, also_l)
+        fill_r = left_right_fill(d_r, i_r, pp.lr_threshold, "right", guides[1], pp, also_r) if right_view else d_r
         if timings is not None:
             timings["lr_fill"] = round(timings.get("lr_fill", 0.0) + _ms(t), 2)
         return fill_l, fill_r, a_l, a_r

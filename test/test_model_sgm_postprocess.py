@@ -70,6 +70,26 @@ def test_left_right_fill_replaces_only_inconsistent_pixels():
     assert out_r.flatten().tolist() == [4.0, 2.0, 2.0, 2.0]  # the right view fills from its right
 
 
+def test_left_right_fill_also_refills_the_pixels_of_an_extra_mask():
+    """``also`` (the attention mask of ``attention_fill``): those pixels are refilled like inconsistent ones,
+    from the background side; without it they are kept."""
+    disp = torch.tensor([[[[4.0, 6.0, 7.0, 5.0, 5.0]]]])
+    induced = disp.clone()  # every pixel consistent
+    also = torch.tensor([[[[False, False, True, False, False]]]])
+    assert left_right_fill(disp, induced, 1.0, "left").equal(disp)
+    assert left_right_fill(disp, induced, 1.0, "left", also=also).flatten().tolist() == [4.0, 6.0, 6.0, 5.0, 5.0]
+    assert left_right_fill(disp, induced, 1.0, "right", also=also).flatten().tolist() == [4.0, 6.0, 5.0, 5.0, 5.0]
+    induced[0, 0, 0, 4] = 9.0  # one inconsistent pixel besides the mask: both are refilled
+    assert left_right_fill(disp, induced, 1.0, "left", also=also).flatten().tolist() == [4.0, 6.0, 6.0, 5.0, 5.0]
+
+
+def test_attention_fill_setting_is_checked():
+    assert PostProcessConfig(attention_fill=0.5).attention_fill == 0.5
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="attention_fill"):
+            PostProcessConfig(attention_fill=bad)
+
+
 def test_weighted_median_by_hand():
     # a 1x3 window around the middle pixel: values 1, 7, 3 with weights exp(-|dI|/0.5 - |d|/1)
     disp = np.array([[1.0, 7.0, 3.0]], np.float32)

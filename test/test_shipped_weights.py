@@ -102,7 +102,8 @@ PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method"
                  "cross_aggregation", "coarse_lrcr", "pad_borders")
 # presets that run their weights at another working resolution than they were trained at (the LRCR takes any
 # range and scale): default at 3/4 (trained at 1/2), fast at 3/8 with the LRCR pooled by 4
-SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75}),
+SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resolve_model("lrcr_coarse").postprocess,
+                                                                         "attention_fill": 0.5}}),
                   "fast": ("default", {"scale": 0.375, "coarse_lrcr": {"levels": 32, "min_pool": 4},
                                        "postprocess": {**resolve_model("default").postprocess,
                                                        "full_res_step": True, "full_res_radius": 4,
@@ -113,7 +114,8 @@ SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75}),
 def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
     """``--model lrcr_ros/weights/X.pt`` runs the pipeline and LRCR settings its weights were trained with, and
     the preset that ships them the same but for the differences declared in :data:`SHARED_WEIGHTS` (``default``
-    and ``fast`` run coarse.pt at other scales than its training's 1/2)."""
+    and ``fast`` run coarse.pt at other scales than its training's 1/2, and refill where its attention exceeds
+    0.5)."""
     checked = 0
     for name in preset_names():
         preset = resolve_model(name)
@@ -134,7 +136,8 @@ def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
 # Golden figures of the shipped default on a real pair (Motorcycle at half size, range 64, all pixels with ground
 # truth): measured with the committed weights by this test's own computation. A retrain, a changed preset or a
 # changed pipeline moves them; then re-measure and update them with the README's figures.
-GOLDEN_MOTORCYCLE_HALF = {"steps0_bad2": 8.773, "bad2": 8.696}  # 2026-12-17, weights/coarse.pt (iteration 750), scale 0.75
+GOLDEN_MOTORCYCLE_HALF = {"steps0_bad2": 8.679, "bad2": 8.606}  # 2026-12-21, weights/coarse.pt (iteration 750), scale 0.75, attention_fill 0.5
+GOLDEN_WITHOUT_ATTENTION_FILL = 8.696  # the same at t = 5 with postprocess.attention_fill 0 (the figure of 2026-12-17)
 
 
 def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_output():
@@ -157,3 +160,8 @@ def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_ou
     assert float(np.abs(disps["bad2"] - disps["steps0_bad2"]).max()) > 1.0  # the refinement does something
     for key, value in GOLDEN_MOTORCYCLE_HALF.items():
         assert value is not None and abs(got[key] - value) < 0.05, (key, got[key], value)
+    # the attention map as a second fill mask (postprocess.attention_fill): switched off, the figure before it
+    pipe.set_postprocess(attention_fill=0.0)
+    without = pipe(left, right, right_view=False).disparity
+    assert not np.array_equal(without, disps["bad2"])
+    assert abs(disparity_metrics(without, gt, valid)["bad2"] - GOLDEN_WITHOUT_ATTENTION_FILL) < 0.05

@@ -8,3 +8,6 @@ name: default
 description: "default: coarse-to-fine LRCR (T = 5) over three-quarter-resolution MC-CNN + SGM costs, any range 16..256; trained on synthetic and real pairs"
 scale: 0.75
 weights: coarse.pt
+# the LRCR's attention as a second fill mask: pixels whose learned error map exceeds 0.5 are refilled with those
+# failing the left-right check (0.5 chosen on realdev among 0.3-0.9 at half resolution; README, research.md)
+postprocess: {attention_fill: 0.5}
