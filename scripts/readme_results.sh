@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The README's results on the committed weights: the benchmark (default, fast and the WTA baselines against
-# StereoSGBM at the same range, 640x480; default and fast again with 9 runs each for the latency row), the
+# StereoSGBM at the same range, 640x480; default and fast again, three times 9 runs, for the latency row), the
 # real pairs of ../shared/realdev per domain (SGBM, default, fast and both at --steps 0, each pair at its own
 # range), Motorcycle (every step of default and fast, t = 0 the refinement skipped, beside the raw MC-CNN WTA
 # and SGBM), default and fast again with the cost network in float32 (what a CPU without AVX-512 BF16 runs;
@@ -14,10 +14,12 @@ OUT=${1:-out/results}
 REALDEV=${REALDEV:-../shared/realdev}
 $PY -m lrcr_ros benchmark --presets default,fast,mccnn_sgm,mccnn_wta --sizes 320x240,640x480,1242x375 \
     --steps-preset default --threads 2 --output "$OUT/benchmark"
-# the README's latency row: default and fast at 640x480 again, 9 timed runs each (this host's timings vary
-# between runs by a fifth or more; the median of 9 is steadier than that of the sweep's 3)
-$PY -m lrcr_ros benchmark --presets default,fast --sizes 640x480 --runs 9 --budget-s 20 --threads 2 \
-    --cold-start none --no-scaling --output "$OUT/benchmark_headline"
+# the README's latency row: default and fast at 640x480 again, 9 timed runs each, three times (this host's
+# timings vary between runs by a fifth or more, and by more while other tenants load it)
+for run in benchmark_headline benchmark_headline_rerun1 benchmark_headline_rerun2; do
+    $PY -m lrcr_ros benchmark --presets default,fast --sizes 640x480 --runs 9 --budget-s 20 --threads 2 \
+        --cold-start none --no-scaling --output "$OUT/$run"
+done
 $PY -m lrcr_ros evaluate --dataset pairs --root "$REALDEV" --model default --model fast --threads 2 \
     --output "$OUT/pairs"
 $PY -m lrcr_ros evaluate --dataset motorcycle --rows mccnn_wta --model default --model fast --threads 2 \
