@@ -24,7 +24,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from .precision import LowPrecisionCopy
+from .precision import LowPrecisionCopy, bfloat16_bits
 
 try:
     import numba
@@ -240,8 +240,8 @@ def normalise_low_precision(feats: Tensor) -> Tensor:
             and not feats.requires_grad and feats.is_contiguous(memory_format=torch.channels_last)):
         hwc = feats.permute(0, 2, 3, 1)
         out = torch.empty_like(hwc)
-        bits = lambda t: t.view(torch.int16).numpy().view(np.uint16)  # noqa: E731
-        _normalise_bf16_compiled(bits(hwc).reshape(-1, hwc.shape[-1]), bits(out).reshape(-1, hwc.shape[-1]))
+        c = hwc.shape[-1]
+        _normalise_bf16_compiled(bfloat16_bits(hwc).reshape(-1, c), bfloat16_bits(out).reshape(-1, c))
         return out.permute(0, 3, 1, 2)
     norm = torch.linalg.vector_norm(feats, dim=1, keepdim=True, dtype=torch.float32).clamp_min(1e-12)
     return feats / norm.to(feats.dtype)
@@ -259,14 +259,18 @@ def _normalise_bf16(src, out):  # pragma: no cover - runs compiled
         for k in range(c):
             acc += f[k] * f[k]
         f[c] = max(np.float32(np.sqrt(acc)), np.float32(1e-12))
-        u = vals[c]  # the norm rounded to bfloat16 (to nearest, ties to even)
-        vals[c] = ((u + np.uint32(0x7FFF) + ((u >> 16) & np.uint32(1))) >> 16) << 16
+        vals[c] = _bf16_bits_rounded_compiled(vals[c]) << 16  # the norm rounded to bfloat16
         norm = f[c]
         for k in range(c):
             f[k] = f[k] / norm
-            u = vals[k]
-            out[p, k] = np.uint16((u + np.uint32(0x7FFF) + ((u >> 16) & np.uint32(1))) >> 16)
+            out[p, k] = np.uint16(_bf16_bits_rounded_compiled(vals[k]))
+
+
+def _bf16_bits_rounded(u):  # pragma: no cover - runs compiled
+    """The bfloat16 bits (the upper 16, as uint32) of the float32 bits ``u`` rounded to nearest, ties to even."""
+    return (u + np.uint32(0x7FFF) + ((u >> 16) & np.uint32(1))) >> 16
 
 
 if numba is not None:
+    _bf16_bits_rounded_compiled = numba.njit(cache=True)(_bf16_bits_rounded)
     _normalise_bf16_compiled = numba.njit(parallel=True, cache=True)(_normalise_bf16)

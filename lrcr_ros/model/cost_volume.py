@@ -20,6 +20,7 @@ except ImportError:  # pragma: no cover - numba is a pinned requirement; the tor
     numba = None
 
 from .cost_net import MatchingCostNet
+from .precision import bfloat16_bits
 
 
 def dot_cost_volume_naive(left: Tensor, right: Tensor, num_disparities: int, invalid_cost: float = 1.0) -> Tensor:
@@ -125,7 +126,6 @@ def right_volume_from_left(left_volume: Tensor, invalid_cost: float) -> Tensor:
     return right
 
 
-
 def one_sided_layout(width: int, num_disparities: int) -> tuple[int, int]:
     """(tile, feature width) of the one-sided layout of :func:`one_sided_cost_volumes` for images ``width``
     wide: tiles of at least ``D - 1`` columns, as many as cover the ``W + D - 1`` left columns the two volumes
@@ -173,6 +173,7 @@ def two_sided_frame(left: Tensor, right: Tensor, num_disparities: int, width: in
     both_r = torch.nn.functional.pad(right[..., : width + lead], (0, lead))
     return both_l, both_r
 
+
 def _fused_one_sided_volumes(left: Tensor, right: Tensor, dnum: int, width: int,
                              max_chunk_elements: int = 24_000_000) -> tuple[Tensor, Tensor]:
     """:func:`one_sided_cost_volumes` as aligned tile products and one compiled pass that writes both volumes.
@@ -208,7 +209,7 @@ def _fused_one_sided_volumes(left: Tensor, right: Tensor, dnum: int, width: int,
         prod = prod.view(2, r1 - r0, row_tiles, t, t)
         out_l, out_r = flat_l[r0:r1].numpy(), flat_r[r0:r1].numpy()
         if left.dtype == torch.bfloat16:
-            _band_volumes_bf16_compiled(prod.view(torch.int16).numpy().view(np.uint16), dnum, out_l, out_r)
+            _band_volumes_bf16_compiled(bfloat16_bits(prod), dnum, out_l, out_r)
         else:
             _band_volumes_compiled(prod.float().numpy(), dnum, out_l, out_r)
     return vol_l.permute(0, 3, 1, 2), vol_r.permute(0, 3, 1, 2)

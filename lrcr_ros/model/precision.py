@@ -4,7 +4,7 @@
 :func:`~lrcr_ros.model.cost_volume.dot_cost_volume` in bfloat16 (float32 accumulation inside the products),
 channels-last; the volumes, SGM, the LRCR and the post-processing stay float32. On CPUs with AVX-512 BF16
 oneDNN runs those convolutions natively: about 8 times faster than in float32 with AMX tiles (Intel Sapphire
-Rapids and later), about 3 times on AVX-512 BF16 alone (AMD Zen 4 EPYC, measured in docs/research.md); elsewhere
+Rapids and later), about 3.5 times on AVX-512 BF16 alone (AMD Zen 4 EPYC, measured in docs/research.md); elsewhere
 bfloat16 is emulated and slower, so ``auto`` picks it only where it is native. The LRCR stays float32: its small
 convolutions gain nothing from bfloat16 on a CPU (measured in docs/research.md).
 """
@@ -55,6 +55,15 @@ def resolve_precision(precision: str, device: torch.device | str) -> torch.dtype
     if precision == "auto":
         return torch.bfloat16 if bfloat16_is_fast(device) else torch.float32
     return torch.bfloat16 if precision == "bfloat16" else torch.float32
+
+
+def bfloat16_bits(tensor: torch.Tensor):
+    """The uint16 bit patterns of a bfloat16 CPU tensor as a numpy view of its memory (numpy has no bfloat16:
+    compiled kernels widen them to float32 exactly by ``bits << 16``, and write results back the same way)."""
+    import numpy as np
+    import torch
+
+    return tensor.view(torch.int16).numpy().view(np.uint16)
 
 
 def dtype_name(dtype: torch.dtype) -> str:
