@@ -25,10 +25,16 @@ def test_pool_factor_brings_any_range_to_the_levels() -> None:
     assert cfg.window(4) == 4 and CoarseConfig(radius=3).window(4) == 3
     with pytest.raises(InputError, match="power of two"):
         CoarseConfig.from_dict({"min_pool": 3})
+    whole = CoarseConfig(levels=32, min_pool=2, factors="integers")
+    assert [whole.pool_factor(n) for n in (8, 32, 64, 65, 96, 97, 128, 192)] == [2, 2, 2, 3, 3, 4, 4, 6]
+    assert CoarseConfig(levels=32, min_pool=3, factors="integers").pool_factor(40) == 3
+    with pytest.raises(InputError, match="factors"):
+        CoarseConfig.from_dict({"factors": "odd"})
 
 
 @pytest.mark.parametrize("shape,factor,levels", [((1, 7, 5, 9), 2, 4), ((2, 20, 9, 13), 4, 8), ((1, 13, 6, 6), 1, 16),
-                                                 ((1, 96, 30, 41), 4, 32)])
+                                                 ((1, 96, 30, 41), 4, 32),
+                                                 ((1, 96, 31, 40), 3, 32)])
 def test_compiled_pool_volume_equals_the_torch_one(shape, factor, levels) -> None:
     """A channels-last float32 volume takes the compiled pass; a plain one the torch ops: the same values."""
     torch.manual_seed(shape[1])
@@ -64,6 +70,8 @@ def test_upsampled_coarse_disparity_lands_on_the_fine_level_centres() -> None:
     assert up.shape == (1, 1, 12, 20)
     assert torch.allclose(up, torch.full_like(up, 2 * 4 + 1.5))  # level 2 pooled fine levels 8..11
     assert upsample_coarse_disparity(coarse, 1, (3, 5)) is coarse
+    third = upsample_coarse_disparity(torch.full((1, 1, 4, 7), 2.0), 3, (11, 20))  # a whole factor, not 2^k
+    assert third.shape == (1, 1, 11, 20) and torch.allclose(third, torch.full_like(third, 2 * 3 + 1.0))
     cropped = upsample_coarse_disparity(torch.zeros(1, 1, 3, 5), 2, (5, 9))  # odd sizes: ceil on the way down
     assert cropped.shape == (1, 1, 5, 9)
 

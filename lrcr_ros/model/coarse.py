@@ -1,8 +1,8 @@
 """Coarse-to-fine LRCR: the recurrent refinement at a resolution where any disparity range fits fixed levels.
 
 A preset with ``coarse_lrcr`` computes its cost volume at its working resolution with as many levels as its
-range needs there, pools that volume by a power-of-two factor ``f`` in disparity, height and width until at most
-``levels`` disparities remain (padding the rest with the worst cost), runs the LRCR on the pooled volume, and
+range needs there, pools that volume by a factor ``f`` (a power of two, or any whole number with ``factors:
+integers``) in disparity, height and width until at most ``levels`` disparities remain (padding the rest with the worst cost), runs the LRCR on the pooled volume, and
 reads the refined coarse disparity back into the working-resolution volume: the best cost within ``radius``
 levels of the upsampled coarse estimate, with a parabola sub-pixel fit. One set of LRCR weights then serves any
 range: 256 px at half resolution is 128 levels, pooled by 4 to 32.
@@ -27,29 +27,43 @@ from ..settings import Settings
 from .disparity import parabola_subpixel
 
 
+FACTOR_KINDS = ("powers_of_two", "integers")
+
+
 @dataclass
 class CoarseConfig(Settings):
     """``levels``: disparities the LRCR sees; ``min_pool``: the smallest pooling factor (the LRCR never runs
     finer than working resolution / ``min_pool``); ``radius``: the fine read-out's window, in levels of the
-    working resolution, around the upsampled coarse disparity (0 means ``f``, the pooling factor)."""
+    working resolution, around the upsampled coarse disparity (0 means ``f``, the pooling factor);
+    ``factors``: ``powers_of_two`` (f = 2, 4, 8, ...: what the shipped LRCR trained with) or ``integers`` (the
+    smallest whole f: 96 levels pooled by 3 fill all 32, where a power of two would leave 24 at a coarser
+    resolution)."""
 
     SECTION: ClassVar[str] = "coarse_lrcr"
 
     levels: int = 32
     min_pool: int = 2
     radius: int = 0
+    factors: str = "powers_of_two"
 
     def __post_init__(self) -> None:
         if self.levels < 2:
             raise ValueError(f"levels must be at least 2, got {self.levels}")
-        if self.min_pool < 1 or self.min_pool & (self.min_pool - 1):
-            raise ValueError(f"min_pool must be a power of two >= 1, got {self.min_pool}")
+        if self.factors not in FACTOR_KINDS:
+            raise ValueError(f"factors must be one of {', '.join(FACTOR_KINDS)}, got {self.factors!r}")
+        if self.min_pool < 1 or (self.factors == "powers_of_two" and self.min_pool & (self.min_pool - 1)):
+            raise ValueError(f"min_pool must be a power of two >= 1 (or any whole number >= 1 with factors: "
+                             f"integers), got {self.min_pool}")
         if self.radius < 0:
             raise ValueError(f"radius must be >= 0, got {self.radius}")
 
     def pool_factor(self, num_disparities: int) -> int:
-        """Smallest power of two >= ``min_pool`` that brings ``num_disparities`` down to at most ``levels``."""
-        return max(self.min_pool, 1 << max(0, math.ceil(math.log2(num_disparities / self.levels))))
+        """Smallest factor >= ``min_pool`` (a power of two, or a whole number: ``factors``) that brings
+        ``num_disparities`` down to at most ``levels``."""
+        least = -(-num_disparities // self.levels)
+        if self.factors == "powers_of_two":
+            least = 1 << max(0, math.ceil(math.log2(least)))
+        return max(self.min_pool, least)
 
     def window(self, factor: int) -> int:
         return self.radius or factor
