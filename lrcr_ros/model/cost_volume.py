@@ -10,6 +10,8 @@ Costs are ``-similarity`` (lower is better). Entries whose partner pixel falls o
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 import torch
 from torch import Tensor
@@ -126,6 +128,7 @@ def right_volume_from_left(left_volume: Tensor, invalid_cost: float) -> Tensor:
     return right
 
 
+@lru_cache(maxsize=64)  # pure in two ints, asked for twice per frame (features and volume)
 def one_sided_layout(width: int, num_disparities: int) -> tuple[int, int]:
     """(tile, feature width) of the one-sided layout of :func:`one_sided_cost_volumes` for images ``width``
     wide: tiles of at least ``D - 1`` columns, as many as cover the ``W + D - 1`` left columns the two volumes
