@@ -21,7 +21,7 @@ def test_extends_merges_mappings_key_by_key_and_replaces_the_rest(tmp_path: Path
     # the shipped presets that extend others resolve to complete presets
     fast, default = resolve_model("fast"), resolve_model("default")
     assert fast.weights == default.weights and fast.scale == 0.375 and fast.lrcr == default.lrcr
-    assert default.scale == 0.75 and fast.coarse_lrcr == {"levels": 32, "min_pool": 4, "factors": "integers"}
+    assert default.scale == 0.75 and fast.coarse_lrcr == {"levels": 32, "min_pool": 4}
 
 
 def test_extends_errors_name_the_file(tmp_path: Path) -> None:

@@ -101,14 +101,10 @@ def test_each_checkpoint_embeds_the_preset_its_committed_config_trains(path: Pat
 PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method", "postprocess", "aggregation",
                  "cross_aggregation", "coarse_lrcr", "pad_borders")
 # presets that run their weights at another working resolution than they were trained at (the LRCR takes any
-# range and scale): default at 3/4 (trained at 1/2) with any whole pooling factor, fast at 3/8 with the LRCR
-# pooled by 4
-SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "coarse_lrcr": {"levels": 32, "min_pool": 2,
-                                                                         "factors": "integers"},
-                                          "postprocess": {**resolve_model("lrcr_coarse").postprocess,
-                                                          "attention_fill": 0.5}}),
-                  "fast": ("default", {"scale": 0.375, "coarse_lrcr": {"levels": 32, "min_pool": 4,
-                                                                       "factors": "integers"},
+# range and scale): default at 3/4 (trained at 1/2), fast at 3/8 with the LRCR pooled by 4
+SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resolve_model("lrcr_coarse").postprocess,
+                                                                         "attention_fill": 0.5}}),
+                  "fast": ("default", {"scale": 0.375, "coarse_lrcr": {"levels": 32, "min_pool": 4},
                                        "postprocess": {**resolve_model("default").postprocess,
                                                        "full_res_step": True, "full_res_radius": 4,
                                                        "full_res_window": 4, "full_res_p1": 0.4,
