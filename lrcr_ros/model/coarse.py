@@ -5,8 +5,8 @@ range needs there, pools that volume by a factor ``f`` (a power of two, or any w
 integers``) in disparity, height and width until at most ``levels`` disparities remain (padding the rest with
 the worst cost), runs the LRCR on the pooled volume, and reads the refined coarse disparity back into the
 working-resolution volume: the best cost within ``radius`` levels of the upsampled coarse estimate, with a
-parabola sub-pixel fit. One set of LRCR weights then serves any
-range: 256 px at half resolution is 128 levels, pooled by 4 to 32.
+parabola sub-pixel fit. One set of LRCR weights then serves any range: 256 px at half resolution is 128
+levels, pooled by 4 to 32.
 """
 from __future__ import annotations
 
