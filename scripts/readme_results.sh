@@ -4,8 +4,8 @@
 # real pairs of ../shared/realdev per domain (SGBM, default, fast and both at --steps 0, each pair at its own
 # range), Motorcycle (every step of default and fast, t = 0 the refinement skipped, beside the raw MC-CNN WTA
 # and SGBM), default and fast again with the cost network in float32 (what a CPU without AVX-512 BF16 runs;
-# where it has it, auto picks bfloat16), and the scale trade of the presets table (config/examples/). Run it on an otherwise idle machine (stop any training
-# first: the benchmark times are wall times).
+# where it has it, auto picks bfloat16), and the scale trade of the presets table (config/examples/). Run it on
+# an otherwise idle machine (stop any training first: the benchmark times are wall times).
 #   bash scripts/readme_results.sh [OUT]      (default OUT=out/results; REALDEV=../shared/realdev)
 set -euo pipefail
 cd "$(dirname "$0")/.."

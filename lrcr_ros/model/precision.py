@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 from ..errors import InputError
 
 if TYPE_CHECKING:  # torch is imported where it is used, so the CLI can name PRECISIONS without it
+    import numpy as np
     import torch
     from torch import nn
 
@@ -57,7 +58,7 @@ def resolve_precision(precision: str, device: torch.device | str) -> torch.dtype
     return torch.bfloat16 if precision == "bfloat16" else torch.float32
 
 
-def bfloat16_bits(tensor: torch.Tensor):
+def bfloat16_bits(tensor: torch.Tensor) -> np.ndarray:
     """The uint16 bit patterns of a bfloat16 CPU tensor as a numpy view of its memory (numpy has no bfloat16:
     compiled kernels widen them to float32 exactly by ``bits << 16``, and write results back the same way)."""
     import numpy as np
