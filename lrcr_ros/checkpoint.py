@@ -35,10 +35,12 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
 
 
 def write_checkpoint(path: str | Path, preset: dict[str, Any], cost_net_state: dict | None,
-                     lrcr_state: dict | None, meta: dict[str, Any] | None = None) -> None:
-    """Write atomically (temporary file then rename), so an interrupted save never leaves a broken file."""
+                     lrcr_state: dict | None, meta: dict[str, Any] | None = None,
+                     extra: dict[str, Any] | None = None) -> None:
+    """Write atomically (temporary file then rename), so an interrupted save never leaves a broken file.
+    ``extra``: more top-level entries (``fine_lrcr``: a working-resolution LRCR's weights)."""
     path = Path(path)
     tmp = path.with_suffix(path.suffix + ".tmp")
     torch.save({"format": CHECKPOINT_FORMAT, "preset": preset, "cost_net": cost_net_state, "lrcr": lrcr_state,
-                "meta": meta or {}}, tmp)
+                "meta": meta or {}, **(extra or {})}, tmp)
     tmp.replace(path)

@@ -17,6 +17,7 @@ from .errors import InputError
 from .model.coarse import guided_disparity, upsample_coarse_disparity
 from .model.comparative import consistency_maps, induced_disparities
 from .model.disparity import parabola_subpixel, winner_takes_all
+from .model.fine_lrcr import FineView
 from .model.full_res_step import full_res_subpixel
 from .model.precision import dtype_name, resolve_precision
 from .model.postprocess import (PostProcessConfig, filter_disparity, left_right_fill, upsample_disparity,
@@ -126,7 +127,8 @@ class StereoPipeline:
         self.device = torch.device(device)
         self.set_precision(precision)
         self.postprocess = PostProcessConfig.from_dict(preset.postprocess)
-        self.steps = int(model.lrcr.cfg.steps) if model.lrcr is not None else 1
+        self.steps = (int(model.fine.cfg.steps) if model.fine is not None
+                      else int(model.lrcr.cfg.steps) if model.lrcr is not None else 1)
         self.input_scale = 1.0
         self.early_exit: float | None = model.lrcr.cfg.early_exit if model.lrcr is not None else None
 
@@ -200,7 +202,8 @@ class StereoPipeline:
         self.model.feature_dtype = resolve_precision(precision, self.device)
 
     def set_steps(self, steps: int) -> None:
-        """Recurrent steps per pair; 0 skips the refinement (the LRCR's input volume read out instead)."""
+        """Recurrent steps per pair; 0 skips the refinement (the LRCR's input volume read out instead). With a
+        working-resolution LRCR (``fine_lrcr``) these are its steps, and the coarse LRCR is not run."""
         if not 0 <= int(steps) <= 32:
             raise InputError(f"steps must be in 0..32, got {steps}")
         self.steps = int(steps)
@@ -248,17 +251,7 @@ class StereoPipeline:
         tl, tr, guides = self.prepare(left, right, channel_order)
         size = tuple(guides[0].shape)
         timings: dict[str, float] = {"preprocess": _ms(t0)}
-        t = time.perf_counter()
-        feats = self.model.features(tl, tr)
-        timings["features"] = _ms(t)
-        t = time.perf_counter()
-        vol_l, vol_r = self.model.volumes_from_features(feats)
-        timings["cost_volume"] = _ms(t)
-        if self.model.aggregates:
-            t = time.perf_counter()
-            vol_l, vol_r = self.model.aggregate(vol_l, vol_r, tl, tr)
-            timings["aggregation"] = _ms(t)
-        work_guides = (unit_range(tl[0, 0].cpu().numpy()), unit_range(tr[0, 0].cpu().numpy()))
+        vol_l, vol_r, feats, work_guides = self._volumes(tl, tr, timings)
         raw_steps, steps_run = self._disparity_steps(vol_l, vol_r, self.steps if steps is None else int(steps),
                                                      keep_steps, work_guides, right_view, timings, feats)
         t = time.perf_counter()
@@ -274,11 +267,65 @@ class StereoPipeline:
         return StereoResult(disp, disp_r if right_view else None, att, att_r if right_view else None, kept,
                             steps_run, timings, self.name)
 
+    def _volumes(self, tl: Tensor, tr: Tensor, timings: dict[str, float]
+                 ) -> tuple[Tensor, Tensor, PairFeatures, tuple[np.ndarray, np.ndarray]]:
+        """Working-resolution images -> both views' (aggregated) cost volumes, the features they came from and
+        both images in [0, 1]; each stage's milliseconds into ``timings``."""
+        t = time.perf_counter()
+        feats = self.model.features(tl, tr)
+        timings["features"] = _ms(t)
+        t = time.perf_counter()
+        vol_l, vol_r = self.model.volumes_from_features(feats)
+        timings["cost_volume"] = _ms(t)
+        if self.model.aggregates:
+            t = time.perf_counter()
+            vol_l, vol_r = self.model.aggregate(vol_l, vol_r, tl, tr)
+            timings["aggregation"] = _ms(t)
+        return vol_l, vol_r, feats, (unit_range(tl[0, 0].cpu().numpy()), unit_range(tr[0, 0].cpu().numpy()))
+
     def _disparity_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int, every_step: bool,
                          guides: tuple[np.ndarray, np.ndarray], right_view: bool, timings: dict[str, float],
                          features: PairFeatures | None = None) -> tuple[list[tuple[Tensor, ...]], int]:
-        """(disp_l, disp_r, att_l, att_r) at the working resolution, read out as configured, for every step or
-        only the last one; and the number of steps run. ``guides``: both views in [0, 1] at that resolution.
+        """(disp_l, disp_r, att_l, att_r) at the working resolution for every step or only the last one, and the
+        number of steps run. With a working-resolution LRCR: the coarse chain's read-out of its input volume
+        (both views filled), then ``steps`` steps of it; else :meth:`_coarse_steps`."""
+        if self.model.fine is None:
+            return self._coarse_steps(vol_l, vol_r, steps, every_step, guides, right_view, timings, features)
+        start, _ = self._coarse_steps(vol_l, vol_r, 0, False, guides, True, timings, features)
+        if steps == 0:
+            return start, 0
+        t = time.perf_counter()
+        left, right = self.fine_views(vol_l, vol_r, start[-1], guides)
+        out = self.model.fine(left, right, steps, step_times=timings)
+        timings["fine_lrcr"] = _ms(t)
+        return (out if every_step else out[-1:]), steps
+
+    def fine_views(self, vol_l: Tensor, vol_r: Tensor, start: tuple[Tensor, ...],
+                   guides: tuple[np.ndarray, np.ndarray]) -> tuple[FineView, FineView]:
+        """The working-resolution LRCR's inputs: each view's working cost volume, starting disparity (``start``:
+        the filled read-out, both views) and [0, 1] image."""
+        fine = self.model.fine
+        assert fine is not None
+        radius = fine.cfg.radius
+        images = [torch.from_numpy(np.ascontiguousarray(g))[None, None].to(self.device) for g in guides]
+        return (FineView.from_volume(vol_l, start[0].float(), images[0], radius),
+                FineView.from_volume(vol_r, start[1].float(), images[1], radius))
+
+    def refinement_inputs(self, left: np.ndarray, right: np.ndarray, channel_order: str = "rgb"
+                          ) -> tuple[FineView, FineView]:
+        """A pair -> the working-resolution LRCR's inputs (what it refines at inference): its training data."""
+        tl, tr, _ = self.prepare(left, right, channel_order)
+        with torch.no_grad():
+            vol_l, vol_r, feats, guides = self._volumes(tl, tr, {})
+            start, _ = self._coarse_steps(vol_l, vol_r, 0, False, guides, True, {}, feats)
+            return self.fine_views(vol_l, vol_r, start[-1], guides)
+
+    def _coarse_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int, every_step: bool,
+                      guides: tuple[np.ndarray, np.ndarray], right_view: bool, timings: dict[str, float],
+                      features: PairFeatures | None = None) -> tuple[list[tuple[Tensor, ...]], int]:
+        """The volume's LRCR (coarse-to-fine or not) or WTA: (disp_l, disp_r, att_l, att_r) at the working
+        resolution, read out as configured and filled, for every step or only the last one; and the number of
+        steps run. ``guides``: both views in [0, 1] at that resolution.
         ``steps`` 0 reads out the LRCR's input volume instead of refining it (same read-out and filling).
         ``features``: both views' cost-network features, the LRCR's image context where it takes one."""
         pp = self.postprocess

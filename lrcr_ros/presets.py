@@ -64,6 +64,7 @@ class Preset:
     aggregation: dict[str, Any] = field(default_factory=dict)
     cross_aggregation: dict[str, Any] = field(default_factory=dict)
     coarse_lrcr: dict[str, Any] = field(default_factory=dict)
+    fine_lrcr: dict[str, Any] = field(default_factory=dict)  # the working-resolution LRCR (model/fine_lrcr.py)
     pad_borders: bool = False
     source: str = ""
 
@@ -76,6 +77,9 @@ class Preset:
             raise InputError(f"preset {self.name!r}: max_disparity must be at least 2, got {self.max_disparity}")
         if self.coarse_lrcr and self.method != "lrcr":
             raise InputError(f"preset {self.name!r}: coarse_lrcr needs method lrcr")
+        if self.fine_lrcr and not self.coarse_lrcr:
+            raise InputError(f"preset {self.name!r}: fine_lrcr refines the coarse-to-fine read-out and needs "
+                             "coarse_lrcr")
 
     @property
     def any_range(self) -> bool:
@@ -112,10 +116,15 @@ class Preset:
             raise InputError(f"preset {self.name!r} has no weights file")
         return resolve_weights_path(self.weights, Path(self.source).parent if self.source else None)
 
+    def fine_weights_path(self) -> Path | None:
+        """The checkpoint ``fine_lrcr.weights`` names (resolved as :meth:`weights_path`), or None."""
+        name = (self.fine_lrcr or {}).get("weights")
+        return resolve_weights_path(str(name), Path(self.source).parent if self.source else None) if name else None
+
     def to_dict(self) -> dict[str, Any]:
         return {k: copy.deepcopy(getattr(self, k)) for k in (
             "name", "description", "cost_network", "cost_head", "max_disparity", "scale", "method", "lrcr",
-            "weights", "postprocess", "aggregation", "cross_aggregation", "coarse_lrcr", "pad_borders")}
+            "weights", "postprocess", "aggregation", "cross_aggregation", "coarse_lrcr", "fine_lrcr", "pad_borders")}
 
     @staticmethod
     def from_dict(d: dict[str, Any], source: str = "") -> "Preset":
@@ -188,6 +197,10 @@ def resolve_model(name_or_path: str) -> Preset:
         if not p.is_file():
             raise InputError(f"no such checkpoint: {p}")
         ckpt = read_checkpoint(p)
+        if ckpt.get("lrcr") is None and ckpt.get("fine_lrcr") is not None:
+            # only a working-resolution LRCR: its preset's own weights run the rest of the chain
+            fine = {**(ckpt["preset"].get("fine_lrcr") or {}), "weights": str(p.resolve())}
+            return Preset.from_dict({**ckpt["preset"], "fine_lrcr": fine}, source=str(p))
         return Preset.from_dict({**ckpt["preset"], "weights": str(p.resolve())}, source=str(p))
     path = config_dir() / "presets" / f"{name_or_path}.yaml"
     if not path.is_file():

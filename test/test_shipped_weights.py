@@ -9,12 +9,11 @@ import numpy as np
 import pytest
 
 from lrcr_ros.checkpoint import read_checkpoint
-from lrcr_ros.data.synthetic import SyntheticConfig, generate_pair
-from lrcr_ros.eval.evaluate import SYNTHETIC_TEST_SEED
 from lrcr_ros.eval.metrics import disparity_metrics
 from lrcr_ros.pipeline import StereoPipeline
 from lrcr_ros.presets import WEIGHTS_DIR, Preset, config_dir, preset_names, resolve_model
 from lrcr_ros.train.config import DataConfig, TrainConfig, load_train_config
+from lrcr_ros.train.fine_trainer import fine_training_preset
 from lrcr_ros.train.lrcr_trainer import training_preset
 
 SHIPPED = sorted(WEIGHTS_DIR.glob("*.pt"))
@@ -46,19 +45,6 @@ def test_every_preset_with_weights_loads_and_runs():
         res = pipe(left, right)
         assert res.disparity.shape == (48, 192) and np.isfinite(res.disparity).all()
         assert 0.0 <= res.attention.min() and res.attention.max() <= 1.0
-
-
-def test_default_refinement_is_no_worse_than_skipping_it_on_held_out_synthetic_pairs():
-    """A regression guard: the trained refinement must not be worse than ``--steps 0`` (the same pipeline with
-    the refinement skipped) on held-out synthetic pairs."""
-    cfg = SyntheticConfig(height=96, width=192, max_disparity=64)
-    frames = [generate_pair(SYNTHETIC_TEST_SEED + i, cfg) for i in range(3)]
-    scores = {}
-    for steps in (0, None):
-        pipe = StereoPipeline.from_model("default", max_disparity=64, steps=steps)
-        preds = [pipe(f.left, f.right).disparity for f in frames]
-        scores[steps] = np.mean([disparity_metrics(p, f.disparity, f.valid)["bad2"] for p, f in zip(preds, frames)])
-    assert scores[None] <= scores[0] + 0.5, scores
 
 
 def shipped_and_committed_config(path: Path) -> tuple[dict, Path]:
@@ -93,17 +79,19 @@ def test_each_checkpoint_embeds_the_preset_its_committed_config_trains(path: Pat
     """What a bare ``--model lrcr_ros/weights/X.pt`` runs is what training from the committed config writes today
     (the base preset's pipeline with the run's LRCR settings), so a change to the base preset shows up here."""
     _, config = shipped_and_committed_config(path)
-    expected = training_preset(load_train_config(config)).to_dict()
+    cfg = load_train_config(config)
+    expected = (fine_training_preset(cfg) if cfg.stage == "fine_lrcr" else training_preset(cfg)).to_dict()
     stored = Preset.from_dict(read_checkpoint(path)["preset"]).to_dict()  # keys added since: their defaults
     assert stored == expected, config.name
 
 
 PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method", "postprocess", "aggregation",
-                 "cross_aggregation", "coarse_lrcr", "pad_borders")
+                 "cross_aggregation", "coarse_lrcr", "fine_lrcr", "pad_borders")
 # presets that run their weights at another working resolution than they were trained at (the LRCR takes any
 # range and scale): default at 3/4 (trained at 1/2), fast at 3/8 with the LRCR pooled by 4
 SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resolve_model("lrcr_coarse").postprocess,
-                                                                         "attention_fill": 0.5}}),
+                                                                         "attention_fill": 0.5},
+                                          "fine_lrcr": resolve_model("default").fine_lrcr}),
                   "fast": ("default", {"scale": 0.375, "coarse_lrcr": {"levels": 32, "min_pool": 4},
                                        "postprocess": {**resolve_model("default").postprocess,
                                                        "full_res_step": True, "full_res_radius": 4,
@@ -115,7 +103,7 @@ def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
     """``--model lrcr_ros/weights/X.pt`` runs the pipeline and LRCR settings its weights were trained with, and
     the preset that ships them the same but for the differences declared in :data:`SHARED_WEIGHTS` (``default``
     and ``fast`` run coarse.pt at other scales than its training's 1/2, and refill where its attention exceeds
-    0.5)."""
+    0.5; ``default`` adds its working-resolution LRCR)."""
     checked = 0
     for name in preset_names():
         preset = resolve_model(name)
@@ -158,6 +146,8 @@ def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_ou
         disps[key] = pipe(left, right, right_view=False).disparity
         got[key] = disparity_metrics(disps[key], gt, valid)["bad2"]
     assert float(np.abs(disps["bad2"] - disps["steps0_bad2"]).max()) > 1.0  # the refinement does something
+    # a regression guard on a pair that trained and chose nothing: the refinement is no worse than skipping it
+    assert got["bad2"] <= got["steps0_bad2"], got
     for key, value in GOLDEN_MOTORCYCLE_HALF.items():
         assert value is not None and abs(got[key] - value) < 0.05, (key, got[key], value)
     # the attention map as a second fill mask (postprocess.attention_fill): switched off, the figure before it

@@ -270,7 +270,11 @@ def test_every_committed_training_config_loads(path: Path):
     from lrcr_ros.train.lrcr_trainer import training_preset
 
     cfg = load_train_config(path)
-    if cfg.stage != "cost_net":
+    if cfg.stage == "fine_lrcr":
+        from lrcr_ros.train.fine_trainer import fine_config, fine_training_preset
+
+        assert fine_config(fine_training_preset(cfg)).steps == cfg.steps
+    elif cfg.stage != "cost_net":
         lrcr = lrcr_config(training_preset(cfg))
         assert lrcr.steps == cfg.steps and (cfg.variant is None or lrcr.variant == cfg.variant)
 

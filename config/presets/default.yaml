@@ -1,13 +1,16 @@
-# The shipped default: the coarse-to-fine LRCR of lrcr_coarse.yaml with the weights of scripts/train_coarse.sh,
-# run at three-quarter resolution (lrcr_coarse trains at half): MC-CNN fast + SGM with range x 0.75 levels, the
-# LRCR on that volume pooled by 4 (1/5.3 of the input for range 128). Any max_disparity from 16 to 256 with the
-# same weights (README: accuracy on real pairs, latency). The scale was chosen on the 17 realdev pairs among
+# The shipped default: MC-CNN fast + SGM at three-quarter resolution (range x 0.75 levels); the volume pooled by 4
+# (1/5.3 of the input for range 128) and its winners read out near the working volume's best costs (the chain
+# of lrcr_coarse.yaml, whose coarse LRCR the default does not run: on realdev it made the read-out 2.5 % worse);
+# the left-right fill; then the working-resolution LRCR (fine_lrcr: two stacked ConvLSTMs and a comparative
+# branch, both views, T = 4) with the weights of scripts/train_fine.sh. Any max_disparity from 16 to 256 with
+# the same weights (README: accuracy on real pairs, latency). The scale was chosen on the 17 realdev pairs among
 # 0.5, 0.625 and 0.75 with the 1.5 s budget at 640x480 (docs/research.md).
 extends: lrcr_coarse
 name: default
-description: "default: coarse-to-fine LRCR (T = 5) over three-quarter-resolution MC-CNN + SGM costs, any range 16..256; trained on synthetic and real pairs"
+description: "default: working-resolution LRCR (T = 4) over the coarse-to-fine read-out of three-quarter-resolution MC-CNN + SGM costs, any range 16..256; trained on real pairs"
 scale: 0.75
 weights: coarse.pt
 # the LRCR's attention as a second fill mask: pixels whose learned error map exceeds 0.5 are refilled with those
 # failing the left-right check (0.5 chosen on realdev among 0.3-0.9 at half resolution; README, research.md)
 postprocess: {attention_fill: 0.5}
+fine_lrcr: {channels: 8, steps: 4, downsample: 2, weights: fine_lrcr.pt}

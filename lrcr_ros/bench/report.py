@@ -15,7 +15,8 @@ def _mb(v: float | None) -> str:
 
 
 def _stages(stage_ms: dict[str, float]) -> str:
-    order = ["preprocess", "features", "cost_volume", "aggregation", "wta", "lrcr", "postprocess"]
+    order = ["preprocess", "features", "cost_volume", "aggregation", "wta", "pool", "lrcr", "fine_read_out", "lr_fill",
+             "fine_lrcr", "postprocess"]
     keys = [k for k in order if k in stage_ms] + sorted(k for k in stage_ms if k not in order)
     return ", ".join(f"{k} {_ms(stage_ms[k])}" for k in keys)
 

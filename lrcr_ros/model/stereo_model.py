@@ -17,6 +17,7 @@ from .cbca import CBCAConfig, cross_aggregate_pair
 from .coarse import CoarseConfig, pool_volume
 from .cost_volume import (INVALID_COST, cost_volumes, one_sided_cost_volumes, one_sided_layout, resolve_head,
                           two_sided_frame)
+from .fine_lrcr import FineLRCR, FineLRCRConfig
 from .lrcr import LRCR, LRCRConfig, LRCROutput
 from .sgm import SGMConfig, sgm_aggregate
 
@@ -105,6 +106,8 @@ class StereoModel(nn.Module):
         self.aggregation = SGMConfig.from_dict(preset.aggregation or {})
         self.lrcr: LRCR | None = LRCR(lrcr_config(preset)) if preset.method == "lrcr" else None
         self.coarse: CoarseConfig | None = coarse_config(preset)
+        self.fine: FineLRCR | None = (FineLRCR(FineLRCRConfig.from_dict(preset.fine_lrcr)) if preset.fine_lrcr
+                                      else None)
         self.feature_dtype = torch.float32  # bfloat16: the feature tower and the volume's products (.precision)
 
     @property
@@ -232,7 +235,29 @@ def load_stereo_model(preset: Preset) -> StereoModel:
             if model.lrcr is not None:
                 model.lrcr.load_state_dict(ckpt["lrcr"], strict=True)
         except RuntimeError as exc:  # missing/unexpected keys or shapes: say which, in one line
-            detail = " ".join(str(exc).split())[:300]
-            raise InputError(f"checkpoint {path} does not fit preset {preset.name!r}: {detail}") from None
+            raise _misfit(path, preset, exc) from None
+    if model.fine is not None:
+        load_fine_lrcr(model.fine, preset)
     model.eval()
     return model
+
+
+def _misfit(path: Path, preset: Preset, exc: RuntimeError) -> InputError:
+    """load_state_dict's error (missing/unexpected keys or shapes) as one line naming the checkpoint."""
+    detail = " ".join(str(exc).split())[:300]
+    return InputError(f"checkpoint {path} does not fit preset {preset.name!r}: {detail}")
+
+
+def load_fine_lrcr(fine: FineLRCR, preset: Preset) -> None:
+    """Fill the working-resolution LRCR from the checkpoint ``fine_lrcr.weights`` names (strictly); without
+    one it keeps its initial weights, which return the read-out unchanged."""
+    path = preset.fine_weights_path()
+    if path is None:
+        return
+    ckpt = read_checkpoint(path)
+    if ckpt.get("fine_lrcr") is None:
+        raise InputError(f"checkpoint {path} has no fine_lrcr weights but preset {preset.name!r} needs them")
+    try:
+        fine.load_state_dict(ckpt["fine_lrcr"], strict=True)
+    except RuntimeError as exc:
+        raise _misfit(path, preset, exc) from None

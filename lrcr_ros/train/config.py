@@ -10,7 +10,7 @@ import yaml
 from ..errors import InputError
 from ..settings import apply_settings
 
-STAGES = ("cost_net", "lrcr_stage1", "lrcr_stage2")
+STAGES = ("cost_net", "lrcr_stage1", "lrcr_stage2", "fine_lrcr")
 LOSS_PIXELS = ("all", "noc")
 
 
@@ -81,6 +81,11 @@ class TrainConfig:
     bce_weight: float = 0.8
     hinge_weight: float = 0.2
     debug_dump_rank_weights: bool = False  # distributed test: every rank saves its final weights
+    # the working-resolution LRCR (stage fine_lrcr): iterations in all, and the rows of each training strip
+    iterations: int = 0
+    crop_rows: int = 48
+    augment: bool = False  # random upside-down and mirrored (views swapped) strips
+    synthetic_pairs: int = 0  # generated pairs (data.height x data.width, data.synthetic) beside the real ones
     cache_dir: str | None = "runs/cache"  # training volumes shared by runs with the same inputs (None: off)
 
     def __post_init__(self) -> None:

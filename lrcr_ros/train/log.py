@@ -32,7 +32,8 @@ def read_log(path: str | Path) -> list[dict[str, str]]:
 
 
 def plot_curves(csv_path: str | Path, png_path: str | Path, title: str = "") -> None:
-    """Training loss (per iteration) and validation EPE / bad-2 (per evaluation) against the iteration."""
+    """Training loss (per iteration) and validation figures (per evaluation: EPE, bad-2, real pairs' headline
+    errors) against the iteration."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -47,13 +48,14 @@ def plot_curves(csv_path: str | Path, png_path: str | Path, title: str = "") -> 
         ax.set_xlabel("iteration")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    for key, style in (("val_epe", "-o"), ("val_bad2", "-s"), ("real_bad2", "-^"), ("real_epe", "-v")):
+    for key, style in (("val_epe", "-o"), ("val_bad2", "-s"), ("real_bad2", "-^"), ("real_epe", "-v"),
+                       ("pairs_geo", "-D"), ("val_geo", "-o"), ("val_geo_steps0", "--")):
         pts = [(int(r["iteration"]), float(r[key])) for r in rows
                if r.get(key) not in ("", None) and not math.isnan(float(r[key]))]
         if pts:
             axes[1].plot(*zip(*pts), style, ms=3, label=key)
     axes[1].set_xlabel("iteration")
-    axes[1].set_ylabel("validation (EPE px / bad-2 %)")
+    axes[1].set_ylabel("validation (EPE px / error %)")
     axes[1].grid(alpha=0.3)
     if axes[1].get_legend_handles_labels()[0]:
         axes[1].legend(fontsize=8)

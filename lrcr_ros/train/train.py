@@ -1,4 +1,5 @@
-"""``train --config config/train/X.yaml``: the cost network on patches, or the LRCR's stage 1 / stage 2."""
+"""``train --config config/train/X.yaml``: the cost network on patches, the LRCR's stage 1 / stage 2, or the
+working-resolution LRCR (``stage: fine_lrcr``)."""
 from __future__ import annotations
 
 import argparse
@@ -28,6 +29,10 @@ def run(args: argparse.Namespace) -> int:
         from .cost_trainer import train_cost_net
 
         path = train_cost_net(cfg, progress=not args.no_progress)
+    elif cfg.stage == "fine_lrcr":
+        from .fine_trainer import train_fine_lrcr
+
+        path = train_fine_lrcr(cfg)
     else:
         from .lrcr_trainer import train_lrcr
 
