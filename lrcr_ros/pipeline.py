@@ -6,7 +6,7 @@ images -> validation -> gray, standardised, resized to the working resolution ->
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -392,10 +392,19 @@ class StereoPipeline:
         tau = pp.attention_fill
         also_l, also_r = (a_l > tau, a_r > tau) if tau > 0 else (None, None)
         fill_l = left_right_fill(d_l, i_l, pp.lr_threshold, "left", guides[0], pp, also_l)
-        fill_r = left_right_fill(d_r, i_r, pp.lr_threshold, "right", guides[1], pp, also_r) if right_view else d_r
+        fill_r = (left_right_fill(d_r, i_r, pp.lr_threshold, "right", guides[1], self._right_fill_config(), also_r)
+                  if right_view else d_r)
         if timings is not None:
             timings["lr_fill"] = round(timings.get("lr_fill", 0.0) + _ms(t), 2)
         return fill_l, fill_r, a_l, a_r
+
+    def _right_fill_config(self) -> PostProcessConfig:
+        """The right view's fill settings: the preset's, but for the background fill where the
+        working-resolution LRCR's ``right_view_fill`` asks for it."""
+        fine = self.model.fine
+        if fine is None or fine.cfg.right_view_fill == "as_left":
+            return self.postprocess
+        return replace(self.postprocess, lr_fill="background")
 
     def _finish(self, step: tuple[Tensor, ...], size: tuple[int, int], guides: tuple[np.ndarray, np.ndarray],
                 right_view: bool, timings: dict[str, float] | None = None

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The README's results on the committed weights: the benchmark (default, fast and the WTA baselines against
-# StereoSGBM at the same range, 640x480; default and fast again, three times 9 runs, for the latency row), the
+# StereoSGBM at the same range, 640x480; default and fast again, three times 9 runs, for the latency row, and
+# default against the previous default, config/examples/default_coarse_lrcr.yaml), the
 # real pairs of ../shared/realdev per domain (SGBM, default, fast and both at --steps 0, each pair at its own
 # range), Motorcycle (every step of default and fast, t = 0 the refinement skipped, beside the raw MC-CNN WTA
 # and SGBM), default and fast again with the cost network in float32 (what a CPU without AVX-512 BF16 runs;
@@ -20,6 +21,9 @@ for run in benchmark_headline benchmark_headline_rerun1 benchmark_headline_rerun
     $PY -m lrcr_ros benchmark --presets default,fast --sizes 640x480 --runs 9 --budget-s 20 --threads 2 \
         --cold-start none --no-scaling --output "$OUT/$run"
 done
+# the previous default (the coarse LRCR instead of the working-resolution one) against this one, in one run
+$PY -m lrcr_ros benchmark --presets default,config/examples/default_coarse_lrcr.yaml --sizes 640x480 --runs 9 \
+    --budget-s 20 --threads 2 --cold-start none --no-scaling --output "$OUT/benchmark_previous_default"
 $PY -m lrcr_ros evaluate --dataset pairs --root "$REALDEV" --model default --model fast --threads 2 \
     --output "$OUT/pairs"
 $PY -m lrcr_ros evaluate --dataset motorcycle --rows mccnn_wta --model default --model fast --threads 2 \

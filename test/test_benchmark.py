@@ -237,3 +237,11 @@ def test_cold_start_of_the_node_is_measured_over_dds(presets, tmp_path: Path, mo
     assert row["first_frame_ms"] > 0 and row["next_frames_ms"] > 0
     assert row["first_frame_ms"] < 5 * row["next_frames_ms"] + 500  # warmed up: no compile on the first frame
     assert "## Cold start of stereo_node" in (tmp_path / "benchmark.md").read_text()
+
+
+def test_the_steps_sweep_times_the_working_resolution_lrcr_where_a_preset_has_one():
+    from lrcr_ros.bench.worker import recurrent_ms
+
+    assert recurrent_ms({"lrcr": 5.0, "fine_lrcr": 400.0, "fine_lrcr_step_1": 100.0}) == 400.0
+    assert recurrent_ms({"lrcr": 240.0, "lrcr_step_1": 48.0}) == 240.0
+    assert recurrent_ms({"wta": 3.0}) == 0.0

@@ -159,3 +159,13 @@ def test_a_mirrored_strip_is_a_valid_pair_labelled_on_its_right_view_and_upside_
     assert m.labelled_view == 1 and torch.equal(m.left.image, right_img.flip(-1))
     assert torch.equal(m.gt, gt.flip(-1)) and torch.equal(m.mirrored().left.image, left_img)
     assert torch.equal(p.upside_down().left.image, left_img.flip(-2)) and p.upside_down().labelled_view == 0
+
+
+def test_a_resumed_run_drops_the_log_rows_it_redoes(tmp_path: Path):
+    from lrcr_ros.train.log import CSVLog, read_log
+
+    log = CSVLog(tmp_path / "log.csv", ["iteration", "loss"])
+    for it in (25, 50, 75, 100):
+        log.write({"iteration": it, "loss": 1.0})
+    CSVLog(tmp_path / "log.csv", ["iteration", "loss"]).drop_after(50)  # resumed from iteration 50
+    assert [r["iteration"] for r in read_log(tmp_path / "log.csv")] == ["25", "50"]

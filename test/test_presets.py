@@ -51,7 +51,8 @@ def test_range_changes_only_where_a_preset_takes_any_range() -> None:
 
 
 def test_example_presets_run_the_shipped_weights_at_other_scales() -> None:
-    """config/examples/*.yaml (the README's scale trade) resolve, each named as its file, with default's weights."""
+    """config/examples/*.yaml (the README's scale trade, the previous default) resolve, each named as its file,
+    with default's weights."""
     from lrcr_ros.presets import config_dir
 
     examples = sorted((config_dir() / "examples").glob("*.yaml"))
@@ -59,4 +60,6 @@ def test_example_presets_run_the_shipped_weights_at_other_scales() -> None:
     for path in examples:
         preset = resolve_model(str(path))
         assert preset.name == path.stem and preset.weights == resolve_model("default").weights, path.name
-        assert preset.scale != resolve_model("default").scale or preset.coarse_lrcr != resolve_model("default").coarse_lrcr
+        default = resolve_model("default")
+        assert (preset.scale != default.scale or preset.coarse_lrcr != default.coarse_lrcr
+                or preset.fine_lrcr != default.fine_lrcr), path.name

@@ -124,8 +124,8 @@ def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
 # Golden figures of the shipped default on a real pair (Motorcycle at half size, range 64, all pixels with ground
 # truth): measured with the committed weights by this test's own computation. A retrain, a changed preset or a
 # changed pipeline moves them; then re-measure and update them with the README's figures.
-GOLDEN_MOTORCYCLE_HALF = {"steps0_bad2": 8.679, "bad2": 8.606}  # 2026-12-21, weights/coarse.pt (iteration 750), scale 0.75, attention_fill 0.5
-GOLDEN_WITHOUT_ATTENTION_FILL = 8.696  # the same at t = 5 with postprocess.attention_fill 0 (the figure of 2026-12-17)
+GOLDEN_MOTORCYCLE_HALF = {"steps0_bad2": 8.679, "bad2": 8.665}  # 2026-12-21, weights/fine_lrcr.pt (iteration 1000) over coarse.pt's chain, scale 0.75, attention_fill 0.5
+GOLDEN_WITHOUT_ATTENTION_FILL = 8.706  # the same with postprocess.attention_fill 0 (the fill before the LRCR then uses the check alone)
 
 
 def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_output():

@@ -4,13 +4,16 @@
 # 12 real pairs of shared/realdev that train the coarse LRCR's stage 2 (left ground truth at the working
 # resolution, smooth L1 truncated at 8 px, later steps weighted more); every 250 iterations the other five pairs
 # are scored and the best so far is kept as best.pt, which is what ships: all 17 pairs are in-sample for it
-# (README). Resumes from runs/default/fine/resume.pt. scripts/train_fine.sh trains and ships it.
+# (README). 1500 iterations: at this learning rate a longer run overfits the twelve pairs (a 2500-iteration
+# run peaked at 1000 and was worse than no refinement from 2000 on; docs/research.md). Augmented strips and
+# 24 generated pairs beside the real ones did not help (same page). Resumes from runs/default/fine/resume.pt;
+# scripts/train_fine.sh trains and ships it.
 stage: fine_lrcr
 preset: default
 name: default_fine
 output: runs/default/fine
 steps: 4
-iterations: 6000
+iterations: 1500
 crop_rows: 48
 optimizer: adam
 lr: 0.0003

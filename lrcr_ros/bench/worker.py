@@ -128,6 +128,12 @@ def measure_pipeline(job: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def recurrent_ms(timings: dict[str, float]) -> float:
+    """The milliseconds of a result's recurrent refinement: the working-resolution LRCR's where the preset has
+    one (its ``lrcr`` stage is then the coarse winners' read-out), else the LRCR's."""
+    return timings["fine_lrcr"] if "fine_lrcr" in timings else timings.get("lrcr", 0.0)
+
+
 def measure_steps(job: dict[str, Any]) -> dict[str, Any]:
     """Latency against the number of recurrent steps, one loaded model, early exit off."""
     import torch
@@ -147,9 +153,9 @@ def measure_steps(job: dict[str, Any]) -> dict[str, Any]:
     for k, steps in enumerate(job["steps_list"]):  # one warm-up for the sweep: the shapes do not change
         times, results = time_runs(lambda: pipe(left, right, right_view=False, steps=steps), job["runs"],
                                    job["warmup"] if k == 0 else 0, job["budget_s"])
+        recurrent = [recurrent_ms(r.timings) for r in results]
         points.append({"steps": steps, **_summary(times), "steps_run": results[-1].steps_run,
-                       "lrcr_ms": round(statistics.median(r.timings.get("lrcr", 0.0) for r in results), 2),
-                       "lrcr_min_ms": round(min(r.timings.get("lrcr", 0.0) for r in results), 2)})
+                       "lrcr_ms": round(statistics.median(recurrent), 2), "lrcr_min_ms": round(min(recurrent), 2)})
     return {"preset": pipe.name, "description": pipe.describe(), "trained": is_trained(pipe.preset),
             "points": points}
 

@@ -36,6 +36,10 @@ class FineLRCRConfig:
     downsample: int = 2  # the recurrence runs at 1 / downsample of the working resolution
     max_update: float = 2.0  # a step moves a pixel by at most this many working pixels
     comparative_channels: int = 8
+    # how the right view's starting estimate is filled where it fails the left-right check: "background" (from
+    # its nearest consistent neighbour; the fill the right view gets alone, a fraction of the guided fill's
+    # time) or "as_left" (the preset's lr_fill, as the left view)
+    right_view_fill: str = "background"
     weights: str | None = None  # checkpoint file under lrcr_ros/weights (or a path) holding ``fine_lrcr``
 
     def __post_init__(self) -> None:
@@ -45,7 +49,9 @@ class FineLRCRConfig:
                   (0 <= self.steps <= 32, "steps must be in 0..32"),
                   (self.downsample in (1, 2, 4), "downsample must be 1, 2 or 4"),
                   (self.max_update > 0, "max_update must be positive"),
-                  (self.comparative_channels >= 1, "comparative_channels must be at least 1")]
+                  (self.comparative_channels >= 1, "comparative_channels must be at least 1"),
+                  (self.right_view_fill in ("background", "as_left"),
+                   "right_view_fill must be background or as_left")]
         for ok, text in checks:
             if not ok:
                 raise InputError(f"fine_lrcr: {text}")

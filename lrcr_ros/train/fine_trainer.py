@@ -202,6 +202,7 @@ def train_fine_lrcr(cfg: TrainConfig) -> Path:
         start, best, seconds = int(state["iteration"]), float(state["best"]), float(state["seconds"])
         print(f"resumed at iteration {start} (best {best:.3f})", flush=True)
     log = CSVLog(out / "log.csv", LOG_COLUMNS)
+    log.drop_after(start)  # rows logged after the resume state was saved are redone
     baseline = validation_score(model, val, 0)
     if start == 0:
         log.write({"iteration": 0, "val_geo": validation_score(model, val, cfg.steps), "val_geo_steps0": baseline})

@@ -21,6 +21,15 @@ class CSVLog:
         with self.path.open("a", newline="") as f:
             csv.writer(f).writerow([_fmt(row.get(c, "")) for c in self.columns])
 
+    def drop_after(self, iteration: int) -> None:
+        """Remove the rows of iterations after ``iteration``: a run resumed from that state redoes them."""
+        with self.path.open(newline="") as f:
+            rows = list(csv.reader(f))
+        kept = rows[:1] + [r for r in rows[1:] if int(r[0]) <= iteration]
+        if len(kept) != len(rows):
+            with self.path.open("w", newline="") as f:
+                csv.writer(f).writerows(kept)
+
 
 def _fmt(v: Any) -> Any:
     return f"{v:.6g}" if isinstance(v, float) else v
