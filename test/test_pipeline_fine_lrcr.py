@@ -131,6 +131,10 @@ def test_the_fine_lrcr_stage_refuses_a_preset_without_one_and_missing_pairs(tmp_
     base = {"stage": "fine_lrcr", "preset": {**TINY_FINE, "fine_lrcr": {}}, "output": str(tmp_path / "r"),
             "iterations": 2}
     cfg_path.write_text(yaml.safe_dump(base))
+    with pytest.raises(InputError, match="val_every_iterations >= 1"):
+        train_fine_lrcr(load_train_config(cfg_path))
+    base["val_every_iterations"] = 1
+    cfg_path.write_text(yaml.safe_dump(base))
     with pytest.raises(InputError, match="has none"):
         train_fine_lrcr(load_train_config(cfg_path))
     cfg_path.write_text(yaml.safe_dump({**base, "preset": TINY_FINE}))

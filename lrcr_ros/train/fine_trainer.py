@@ -99,13 +99,15 @@ def capture_pairs(preset: Preset, samples: Iterable[tuple[StereoSample, str]]) -
         scale = w / sample.left.shape[1]
         gt = cv2.resize(sample.disparity, (w, h), interpolation=cv2.INTER_NEAREST) * scale
         valid = cv2.resize(sample.valid.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
-        pairs.append(RefinementPair(sample.name, domain, left, right, torch.from_numpy(gt.astype(np.float32))[None, None],
+        pairs.append(RefinementPair(sample.name, domain, left, right,
+                                    torch.from_numpy(gt.astype(np.float32))[None, None],
                                     torch.from_numpy(valid)[None, None], scale))
         print(f"  {sample.name}: {w}x{h} at range {ranged.max_disparity}", flush=True)
     return pairs
 
 
 def folder_samples(folder: PairFolder) -> Iterator[tuple[StereoSample, str]]:
+    """Each pair of ``folder`` with its domain."""
     domains = folder.domains()
     for i in range(len(folder)):
         sample = folder[i]
@@ -164,10 +166,50 @@ def save_fine_checkpoint(path: Path, preset: Preset, model: FineLRCR, meta: dict
     write_checkpoint(path, preset.to_dict(), None, None, meta, extra={"fine_lrcr": model.state_dict()})
 
 
+def random_strip(pairs: list[RefinementPair], cfg: TrainConfig, downsample: int,
+                 rng: np.random.Generator) -> RefinementPair:
+    """A random strip of ``cfg.crop_rows`` rows (starting on the recurrence's grid) of a random pair, turned
+    upside down and mirrored at random with ``cfg.augment``."""
+    pair = pairs[int(rng.integers(len(pairs)))]
+    height = pair.gt.shape[-2]
+    rows = min(cfg.crop_rows, height - height % downsample)
+    top = int(rng.integers(0, (height - rows) // downsample + 1)) * downsample
+    strip = pair.rows(top, rows)
+    if cfg.augment:
+        strip = strip.upside_down() if rng.random() < 0.5 else strip
+        strip = strip.mirrored() if rng.random() < 0.5 else strip
+    return strip
+
+
+@dataclass
+class FineRun:
+    """What a run carries between iterations and across a resume."""
+
+    model: FineLRCR
+    opt: torch.optim.Optimizer
+    rng: np.random.Generator
+    iteration: int = 0
+    best: float = float("inf")
+    seconds: float = 0.0
+
+    def save(self, path: Path) -> None:
+        torch.save({"model": self.model.state_dict(), "optimizer": self.opt.state_dict(),
+                    "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
+                    "iteration": self.iteration, "best": self.best, "seconds": self.seconds}, path)
+
+    def load(self, path: Path) -> None:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        self.model.load_state_dict(state["model"])
+        self.opt.load_state_dict(state["optimizer"])
+        self.rng.bit_generator.state = state["rng"]
+        torch.set_rng_state(state["torch_rng"])
+        self.iteration, self.best, self.seconds = int(state["iteration"]), float(state["best"]), float(state["seconds"])
+
+
 def train_fine_lrcr(cfg: TrainConfig) -> Path:
     """Run (or resume) a ``fine_lrcr`` stage; returns the best checkpoint's path."""
-    if cfg.iterations < 1:
-        raise InputError("stage fine_lrcr needs iterations >= 1")
+    if cfg.iterations < 1 or cfg.val_every_iterations < 1:
+        raise InputError("stage fine_lrcr needs iterations >= 1 and val_every_iterations >= 1")
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
     preset = fine_training_preset(cfg)
@@ -189,62 +231,46 @@ def train_fine_lrcr(cfg: TrainConfig) -> Path:
     print("capturing the validation pairs' inputs", flush=True)
     val = capture_pairs(preset, folder_samples(val_folder))
     model = FineLRCR(fcfg)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    rng = np.random.default_rng(cfg.seed)
-    start, best, seconds = 0, float("inf"), 0.0
+    run = FineRun(model, torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay),
+                  np.random.default_rng(cfg.seed))
     resume = out / "resume.pt"
     if resume.is_file():
-        state = torch.load(resume, map_location="cpu", weights_only=False)
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
-        rng.bit_generator.state = state["rng"]
-        torch.set_rng_state(state["torch_rng"])
-        start, best, seconds = int(state["iteration"]), float(state["best"]), float(state["seconds"])
-        print(f"resumed at iteration {start} (best {best:.3f})", flush=True)
+        run.load(resume)
+        print(f"resumed at iteration {run.iteration} (best {run.best:.3f})", flush=True)
     log = CSVLog(out / "log.csv", LOG_COLUMNS)
-    log.drop_after(start)  # rows logged after the resume state was saved are redone
+    log.drop_after(run.iteration)  # rows logged after the resume state was saved are redone
     baseline = validation_score(model, val, 0)
-    if start == 0:
+    if run.iteration == 0:
         log.write({"iteration": 0, "val_geo": validation_score(model, val, cfg.steps), "val_geo_steps0": baseline})
     print(f"validation pairs, steps 0: {baseline:.3f}", flush=True)
     model.train()
-    t0, losses = time.time() - seconds, []
-    it = start
-    while it < cfg.iterations:
-        pair = train[int(rng.integers(len(train)))]
-        height = pair.gt.shape[-2]
-        rows = min(cfg.crop_rows, height - height % fcfg.downsample)
-        top = int(rng.integers(0, (height - rows) // fcfg.downsample + 1)) * fcfg.downsample
-        strip = pair.rows(top, rows)
-        if cfg.augment:
-            strip = strip.upside_down() if rng.random() < 0.5 else strip
-            strip = strip.mirrored() if rng.random() < 0.5 else strip
+    t0, losses = time.time() - run.seconds, []
+    while run.iteration < cfg.iterations:
+        strip = random_strip(train, cfg, fcfg.downsample, run.rng)
         if int(strip.valid.sum()) < 100:
             continue
-        outputs = model(strip.left, strip.right, cfg.steps)
-        loss = strip_loss(outputs, strip.gt, strip.valid, cfg.l1_cap, cfg.step_gamma, strip.labelled_view)
-        opt.zero_grad()
+        loss = strip_loss(model(strip.left, strip.right, cfg.steps), strip.gt, strip.valid, cfg.l1_cap,
+                          cfg.step_gamma, strip.labelled_view)
+        run.opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-        opt.step()
+        run.opt.step()
         losses.append(float(loss.detach()))
-        it += 1
-        row: dict = {}
+        run.iteration += 1
+        it, row = run.iteration, {}
         if it % cfg.val_every_iterations == 0 or it == cfg.iterations:
             score = validation_score(model, val, cfg.steps)
             row = {"val_geo": score, "val_geo_steps0": baseline}
-            meta = {"stage": "fine_lrcr", "iteration": it, "seed": cfg.seed, "steps": cfg.steps,
-                    "val_geo": score, "val_geo_steps0": baseline, "train_config": cfg.to_dict()}
-            if score < best:
-                best = score
-                save_fine_checkpoint(out / "best.pt", preset, model, meta)
-                (out / "best.json").write_text(json.dumps({"iteration": it, "val_geo": score,
-                                                           "val_geo_steps0": baseline}, indent=2))
-            torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "rng": rng.bit_generator.state,
-                        "torch_rng": torch.get_rng_state(), "iteration": it, "best": best,
-                        "seconds": time.time() - t0}, resume)
-            print(f"it {it} {time.time() - t0:.0f}s loss {np.mean(losses[-cfg.val_every_iterations:]):.3f} "
-                  f"validation {score:.3f} (steps 0 {baseline:.3f}, best {best:.3f})", flush=True)
+            if score < run.best:
+                run.best = score
+                save_fine_checkpoint(out / "best.pt", preset, model,
+                                     {"stage": "fine_lrcr", "iteration": it, "seed": cfg.seed, "steps": cfg.steps,
+                                      **row, "train_config": cfg.to_dict()})
+                (out / "best.json").write_text(json.dumps({"iteration": it, **row}, indent=2))
+            run.seconds = time.time() - t0
+            run.save(resume)
+            print(f"it {it} {run.seconds:.0f}s loss {np.mean(losses[-cfg.val_every_iterations:]):.3f} "
+                  f"validation {score:.3f} (steps 0 {baseline:.3f}, best {run.best:.3f})", flush=True)
         if it % 25 == 0 or row:
             log.write({"iteration": it, "loss": float(np.mean(losses[-25:])), "seconds": time.time() - t0, **row})
     return out / "best.pt"
