@@ -110,6 +110,16 @@ def partner_columns(disp: Tensor, view: str) -> Tensor:
     return column_grid(disp) + sign * disp
 
 
+def induced_disparity(disp: Tensor, disp_other: Tensor, view: str) -> Tensor:
+    """The other view's disparity at each pixel's match (``D'`` of the paper's comparative branch)."""
+    return sample_rows(disp_other, partner_columns(disp, view))
+
+
+def difference_channels(diff: Tensor) -> Tensor:
+    """A left-right difference as two bounded channels: signed and absolute, in units of 4 px, clipped at 8 px."""
+    return torch.cat([(diff / 4).clamp(-2, 2), (diff.abs() / 4).clamp(0, 2)], dim=1)
+
+
 @dataclass
 class FineView:
     """One view's inputs to the working-resolution LRCR, all (B, ·, H, W) at the working resolution."""
@@ -144,12 +154,11 @@ class FineLRCR(nn.Module):
     def step_inputs(self, view: FineView, other: FineView, disp: Tensor, disp_other: Tensor, name: str) -> Tensor:
         """The step's input channels computed at the working resolution (all but the attention map)."""
         cols = partner_columns(disp, name)
-        diff = disp - sample_rows(disp_other, cols)
         inside = ((cols >= 0) & (cols <= disp.shape[-1] - 1)).to(disp.dtype)
         photometric = (view.image - sample_rows(other.image, cols)).abs()
         costs = costs_at(view.window, disp - view.centre, self.cfg.taps)
-        return torch.cat([costs, (diff / 4).clamp(-2, 2), (diff.abs() / 4).clamp(0, 2), inside, view.image,
-                          4 * photometric], dim=1)
+        return torch.cat([costs, difference_channels(disp - induced_disparity(disp, disp_other, name)), inside,
+                          view.image, 4 * photometric], dim=1)
 
     def low(self, x: Tensor) -> Tensor:
         """Working resolution -> the recurrence's (area average), channels-last for the convolutions."""
@@ -165,7 +174,7 @@ class FineLRCR(nn.Module):
         views = {"left": left, "right": right}
         other = {"left": "right", "right": "left"}
         disp = {k: v.disparity for k, v in views.items()}
-        att = {k: self.low(consistency_error(disp[k], sample_rows(disp[other[k]], partner_columns(disp[k], k))))
+        att = {k: self.low(consistency_error(disp[k], induced_disparity(disp[k], disp[other[k]], k)))
                for k in views}
         states: dict[str, Any] = {k: None for k in views}
         size = tuple(left.disparity.shape[-2:])
@@ -181,9 +190,8 @@ class FineLRCR(nn.Module):
                 new[k] = disp[k] + self.full(update, size)
             disp = new
             for k in views:
-                diff = self.low(disp[k] - sample_rows(disp[other[k]], partner_columns(disp[k], k)))
-                att[k] = torch.sigmoid(self.comparative(torch.cat(
-                    [hidden[k], (diff / 4).clamp(-2, 2), (diff.abs() / 4).clamp(0, 2)], dim=1)))
+                diff = self.low(disp[k] - induced_disparity(disp[k], disp[other[k]], k))
+                att[k] = torch.sigmoid(self.comparative(torch.cat([hidden[k], difference_channels(diff)], dim=1)))
             out.append((disp["left"], disp["right"], self.full(att["left"], size), self.full(att["right"], size)))
             if step_times is not None:
                 step_times[f"fine_lrcr_step_{step + 1}"] = round((time.perf_counter() - t) * 1000.0, 2)
