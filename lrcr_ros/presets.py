@@ -1,8 +1,10 @@
 """Model presets (YAML under ``config/presets``) and checkpoints (``.pt`` files that embed their preset).
 
 A preset names the whole chain: cost network, disparity range, working resolution, method (``wta`` or
-``lrcr``), LRCR shape, weights and post-processing. A checkpoint is ``{"format", "preset", "cost_net",
-"lrcr", "meta"}``; loading one needs nothing else.
+``lrcr``), LRCR shape, the working-resolution LRCR (``fine_lrcr``), weights and post-processing. A checkpoint
+is ``{"format", "preset", "cost_net", "lrcr", "meta"}``; loading one needs nothing else. A working-resolution
+LRCR's checkpoint holds ``fine_lrcr`` (its weights) instead of ``lrcr`` and runs with its preset's own weights
+file for the rest of the chain.
 """
 from __future__ import annotations
 
