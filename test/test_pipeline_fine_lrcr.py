@@ -143,7 +143,7 @@ def test_the_fine_lrcr_stage_refuses_a_preset_without_one_and_missing_pairs(tmp_
 
 
 def test_a_mirrored_strip_is_a_valid_pair_labelled_on_its_right_view_and_upside_down_keeps_the_rows():
-    from lrcr_ros.model.fine_lrcr import FineView
+    from lrcr_ros.model.fine_lrcr import FineView, induced_disparity
     from lrcr_ros.train.fine_trainer import RefinementPair
 
     g = torch.Generator().manual_seed(1)
@@ -156,7 +156,8 @@ def test_a_mirrored_strip_is_a_valid_pair_labelled_on_its_right_view_and_upside_
     p = RefinementPair("p", "middlebury", left, right, gt, gt > 3, 1.0)
     model = FineLRCR(FineLRCRConfig(taps=1, radius=2))
     for q in (p, p.mirrored(), p.upside_down().mirrored()):
-        x = model.step_inputs(q.left, q.right, q.left.disparity, q.right.disparity, "left")
+        induced = induced_disparity(q.left.disparity, q.right.disparity, "left")
+        x = model.step_inputs(q.left, q.right, q.left.disparity, induced, "left")
         photometric = x[:, 7]  # 3 costs, 2 differences, inside, image, then the photometric error
         assert float(photometric[..., 2:-2].abs().max()) < 1e-6  # the views still match at disparity 2
     m = p.mirrored()

@@ -151,14 +151,14 @@ class FineLRCR(nn.Module):
         self.comparative = nn.Sequential(nn.Conv2d(c + 2, cfg.comparative_channels, 3, padding=1),
                                          nn.ReLU(inplace=True), nn.Conv2d(cfg.comparative_channels, 1, 3, padding=1))
 
-    def step_inputs(self, view: FineView, other: FineView, disp: Tensor, disp_other: Tensor, name: str) -> Tensor:
-        """The step's input channels computed at the working resolution (all but the attention map)."""
+    def step_inputs(self, view: FineView, other: FineView, disp: Tensor, induced: Tensor, name: str) -> Tensor:
+        """The step's input channels computed at the working resolution (all but the attention map); ``induced``:
+        :func:`induced_disparity` of ``disp``."""
         cols = partner_columns(disp, name)
         inside = ((cols >= 0) & (cols <= disp.shape[-1] - 1)).to(disp.dtype)
         photometric = (view.image - sample_rows(other.image, cols)).abs()
         costs = costs_at(view.window, disp - view.centre, self.cfg.taps)
-        return torch.cat([costs, difference_channels(disp - induced_disparity(disp, disp_other, name)), inside,
-                          view.image, 4 * photometric], dim=1)
+        return torch.cat([costs, difference_channels(disp - induced), inside, view.image, 4 * photometric], dim=1)
 
     def low(self, x: Tensor) -> Tensor:
         """Working resolution -> the recurrence's (area average), channels-last for the convolutions."""
@@ -174,8 +174,9 @@ class FineLRCR(nn.Module):
         views = {"left": left, "right": right}
         other = {"left": "right", "right": "left"}
         disp = {k: v.disparity for k, v in views.items()}
-        att = {k: self.low(consistency_error(disp[k], induced_disparity(disp[k], disp[other[k]], k)))
-               for k in views}
+        # each view's partner disparities, once per estimate: the comparative branch and the next step read them
+        induced = {k: induced_disparity(disp[k], disp[other[k]], k) for k in views}
+        att = {k: self.low(consistency_error(disp[k], induced[k])) for k in views}
         states: dict[str, Any] = {k: None for k in views}
         size = tuple(left.disparity.shape[-2:])
         out = []
@@ -183,14 +184,14 @@ class FineLRCR(nn.Module):
             t = time.perf_counter()
             hidden, new = {}, {}
             for k, v in views.items():
-                x = torch.cat([self.low(self.step_inputs(v, views[other[k]], disp[k], disp[other[k]], k)), att[k]],
-                              dim=1)
+                x = torch.cat([self.low(self.step_inputs(v, views[other[k]], disp[k], induced[k], k)), att[k]], dim=1)
                 hidden[k], states[k] = self.recurrence(x, states[k])
                 update = self.cfg.max_update * torch.tanh(self.update(torch.cat([hidden[k], x], dim=1)))
                 new[k] = disp[k] + self.full(update, size)
             disp = new
+            induced = {k: induced_disparity(disp[k], disp[other[k]], k) for k in views}
             for k in views:
-                diff = self.low(disp[k] - induced_disparity(disp[k], disp[other[k]], k))
+                diff = self.low(disp[k] - induced[k])
                 att[k] = torch.sigmoid(self.comparative(torch.cat([hidden[k], difference_channels(diff)], dim=1)))
             out.append((disp["left"], disp["right"], self.full(att["left"], size), self.full(att["right"], size)))
             if step_times is not None:
