@@ -291,7 +291,8 @@ class StereoPipeline:
         (both views filled), then ``steps`` steps of it; else :meth:`_coarse_steps`."""
         if self.model.fine is None:
             return self._coarse_steps(vol_l, vol_r, steps, every_step, guides, right_view, timings, features)
-        start, _ = self._coarse_steps(vol_l, vol_r, 0, False, guides, True, timings, features)
+        # the LRCR refines both views, so the right one is filled for it even when it is not asked for
+        start, _ = self._coarse_steps(vol_l, vol_r, 0, False, guides, right_view or steps > 0, timings, features)
         if steps == 0:
             return start, 0
         t = time.perf_counter()
