@@ -116,12 +116,17 @@ class Preset:
         """The checkpoint file ``weights`` names: absolute, in the package, or relative to the preset file."""
         if not self.weights:
             raise InputError(f"preset {self.name!r} has no weights file")
-        return resolve_weights_path(self.weights, Path(self.source).parent if self.source else None)
+        return resolve_weights_path(self.weights, self._source_dir)
 
     def fine_weights_path(self) -> Path | None:
         """The checkpoint ``fine_lrcr.weights`` names (resolved as :meth:`weights_path`), or None."""
-        name = (self.fine_lrcr or {}).get("weights")
-        return resolve_weights_path(str(name), Path(self.source).parent if self.source else None) if name else None
+        name = self.fine_lrcr.get("weights")
+        return resolve_weights_path(str(name), self._source_dir) if name else None
+
+    @property
+    def _source_dir(self) -> Path | None:
+        """The folder of the preset file (or checkpoint) this preset came from: where relative weights live."""
+        return Path(self.source).parent if self.source else None
 
     def to_dict(self) -> dict[str, Any]:
         return {k: copy.deepcopy(getattr(self, k)) for k in (

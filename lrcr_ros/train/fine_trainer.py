@@ -31,6 +31,7 @@ from ..data.sample import StereoSample
 from ..errors import InputError
 from ..eval.pairs import geometric_mean, headline_error
 from ..model.fine_lrcr import FineLRCR, FineLRCRConfig, FineView
+from ..model.stereo_model import StereoModel, load_stereo_model
 from ..presets import Preset, resolve_model
 from .config import TrainConfig, synthetic_config
 from .log import CSVLog
@@ -85,12 +86,12 @@ def fine_training_preset(cfg: TrainConfig) -> Preset:
     return replace(preset, fine_lrcr={**preset.fine_lrcr, "weights": None})
 
 
-def capture_pairs(preset: Preset, samples: Iterable[tuple[StereoSample, str]]) -> list[RefinementPair]:
-    """Each (pair, domain) through ``preset`` up to the working-resolution LRCR, at the pair's own range."""
-    from ..model.stereo_model import load_stereo_model
+def capture_pairs(model: StereoModel, samples: Iterable[tuple[StereoSample, str]]) -> list[RefinementPair]:
+    """Each (pair, domain) through ``model``'s preset up to the working-resolution LRCR, at the pair's own
+    range."""
     from ..pipeline import StereoPipeline
 
-    model = load_stereo_model(preset)
+    preset = model.preset
     pairs = []
     for sample, domain in samples:
         ranged = preset.for_range(int(sample.max_disparity))
@@ -225,11 +226,12 @@ def train_fine_lrcr(cfg: TrainConfig) -> Path:
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2, default=str))
     seed_everything(cfg.seed)
     print("capturing the training pairs' inputs", flush=True)
-    train = capture_pairs(preset, folder_samples(train_folder))
+    chain = load_stereo_model(preset)
+    train = capture_pairs(chain, folder_samples(train_folder))
     if cfg.synthetic_pairs:
-        train += capture_pairs(preset, synthetic_samples(cfg))
+        train += capture_pairs(chain, synthetic_samples(cfg))
     print("capturing the validation pairs' inputs", flush=True)
-    val = capture_pairs(preset, folder_samples(val_folder))
+    val = capture_pairs(chain, folder_samples(val_folder))
     model = FineLRCR(fcfg)
     run = FineRun(model, torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay),
                   np.random.default_rng(cfg.seed))
