@@ -53,9 +53,9 @@ def views(h: int = 12, w: int = 20, seed: int = 0) -> tuple[FineView, FineView]:
     return FineView.from_volume(volume, disp, image, 4), FineView.from_volume(volume, disp + 0.5, image, 4)
 
 
-@pytest.mark.parametrize("downsample", [1, 2])
-def test_an_untrained_module_returns_its_input_disparities_and_attention_in_0_1(downsample: int):
-    model = FineLRCR(FineLRCRConfig(downsample=downsample)).eval()
+@pytest.mark.parametrize("downsample,context", [(1, 0), (2, 0), (2, 4)])
+def test_an_untrained_module_returns_its_input_disparities_and_attention_in_0_1(downsample: int, context: int):
+    model = FineLRCR(FineLRCRConfig(downsample=downsample, context=context)).eval()
     left, right = views(h=13, w=21)  # odd sizes: the pooled grid is rounded up and upsampled back
     with torch.no_grad():
         out = model(left, right, 3)
@@ -75,9 +75,10 @@ def test_a_trained_update_moves_the_disparities_by_at_most_max_update_per_step()
     assert torch.allclose(out[1][0] - left.disparity, torch.full_like(left.disparity, 3.0))
 
 
-def test_the_module_runs_on_any_range_and_size_with_the_same_weights():
-    model = FineLRCR(FineLRCRConfig()).eval()
-    for h, w, d in ((8, 16, 6), (20, 40, 40)):
+@pytest.mark.parametrize("context", [0, 4])
+def test_the_module_runs_on_any_range_and_size_with_the_same_weights(context: int):
+    model = FineLRCR(FineLRCRConfig(context=context)).eval()
+    for h, w, d in ((8, 16, 6), (20, 40, 40), (3, 5, 4)):
         volume = torch.rand(1, d, h, w)
         disp = torch.rand(1, 1, h, w) * (d - 1)
         view = FineView.from_volume(volume, disp, torch.rand(1, 1, h, w), 4)
@@ -85,8 +86,9 @@ def test_the_module_runs_on_any_range_and_size_with_the_same_weights():
             assert model(view, view, 1)[0][0].shape == (1, 1, h, w)
 
 
-def test_gradients_reach_every_parameter_through_the_steps():
-    model = FineLRCR(FineLRCRConfig())
+@pytest.mark.parametrize("context", [0, 4])
+def test_gradients_reach_every_parameter_through_the_steps(context: int):
+    model = FineLRCR(FineLRCRConfig(context=context))
     torch.nn.init.normal_(model.update[-1].weight, std=0.1)  # past the identity start
     left, right = views()
     out = model(left, right, 2)
@@ -95,7 +97,8 @@ def test_gradients_reach_every_parameter_through_the_steps():
 
 
 @pytest.mark.parametrize("settings,text", [({"taps": 5, "radius": 4}, "taps"), ({"downsample": 3}, "downsample"),
-                                           ({"channels": 0}, "channels"), ({"chanels": 8}, "unknown")])
+                                           ({"channels": 0}, "channels"), ({"chanels": 8}, "unknown"),
+                                           ({"context": 3}, "context")])
 def test_bad_settings_are_one_clear_error(settings: dict, text: str):
     with pytest.raises(InputError, match=text):
         FineLRCRConfig.from_dict(settings)

@@ -103,12 +103,15 @@ def test_the_fine_lrcr_stage_trains_on_real_and_generated_pairs_resumes_and_ship
     cfg = {"stage": "fine_lrcr", "preset": TINY_FINE, "name": "tf", "output": str(tmp_path / "run"), "steps": 2,
            "iterations": 4, "crop_rows": 12, "lr": 0.001, "seed": 0, "threads": 1, "l1_cap": 8.0,
            "step_gamma": 0.8, "val_every_iterations": 2, "augment": True, "synthetic_pairs": 1,
+           "train_scales": [0.25],
            "validation_pairs": {"root": str(pairs), "names": ["kitti_b"]},
            "data": {"height": 32, "width": 96, "seed": 3, "synthetic": {"max_disparity": 24},
                     "real_pairs": {"root": str(pairs), "names": ["mb_a", "mb_c"]}}}
     cfg_path.write_text(yaml.safe_dump(cfg))
     best = train_fine_lrcr(load_train_config(cfg_path))
-    assert "synthetic_3: 48x16" in capsys.readouterr().out  # the generated pair, captured at half resolution
+    printed = capsys.readouterr().out
+    assert "synthetic_3: 48x16" in printed  # the generated pair, captured at half resolution
+    assert "mb_a: 48x24" in printed and "mb_a: 24x12" in printed  # a real training pair again at scale 0.25
     run = tmp_path / "run"
     rows = list(csv.DictReader((run / "log.csv").open()))
     assert [r["iteration"] for r in rows if r["val_geo"]] == ["0", "2", "4"]

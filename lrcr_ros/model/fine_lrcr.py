@@ -6,8 +6,10 @@ its current estimate (read from a window gathered once around the starting dispa
 difference against the other view's current estimate warped in, the photometric error of that warp, the image
 and the last step's learned error (attention) map. The inputs are computed at the working resolution and averaged
 down by ``downsample``; the ConvLSTMs, the update and the error map run there, and the update and the error map
-are upsampled (bilinear) back. The last update convolution starts at zero, so an untrained module returns its
-input.
+are upsampled (bilinear) back. With ``context`` a small branch of dilated convolutions sees each step's inputs
+at a further reduced resolution and adds what it finds to the recurrence's inputs, so that a step can use
+evidence from farther than its 3x3 convolutions reach. The last update convolution starts at zero, so an
+untrained module returns its input.
 """
 from __future__ import annotations
 
@@ -36,6 +38,10 @@ class FineLRCRConfig:
     downsample: int = 2  # the recurrence runs at 1 / downsample of the working resolution
     max_update: float = 2.0  # a step moves a pixel by at most this many working pixels
     comparative_channels: int = 8
+    # a context branch: each step's inputs averaged down by this further factor, three dilated convolutions
+    # (dilation 1, 2, 4: a reach of about 28 x context working pixels at downsample 2) and upsampled back as
+    # ``channels`` more input channels of the recurrence and the update (0: none)
+    context: int = 0
     # how the right view's starting estimate is filled where it fails the left-right check: "background" (from
     # its nearest consistent neighbour; the fill the right view gets alone, a fraction of the guided fill's
     # time) or "as_left" (the preset's lr_fill, as the left view)
@@ -50,6 +56,7 @@ class FineLRCRConfig:
                   (self.downsample in (1, 2, 4), "downsample must be 1, 2 or 4"),
                   (self.max_update > 0, "max_update must be positive"),
                   (self.comparative_channels >= 1, "comparative_channels must be at least 1"),
+                  (self.context in (0, 2, 4, 8), "context must be 0 (none), 2, 4 or 8"),
                   (self.right_view_fill in ("background", "as_left"),
                    "right_view_fill must be background or as_left")]
         for ok, text in checks:
@@ -143,6 +150,13 @@ class FineLRCR(nn.Module):
         super().__init__()
         self.cfg = cfg
         c, cin = cfg.channels, cfg.input_channels
+        self.context = None
+        if cfg.context:
+            self.context = nn.Sequential(
+                nn.Conv2d(cin, c, 3, padding=1), nn.ReLU(inplace=True),
+                nn.Conv2d(c, c, 3, padding=2, dilation=2), nn.ReLU(inplace=True),
+                nn.Conv2d(c, c, 3, padding=4, dilation=4), nn.ReLU(inplace=True))
+            cin += c
         self.recurrence = StackedConvLSTM(cin, [c, c])
         self.update = nn.Sequential(nn.Conv2d(c + cin, c, 3, padding=1), nn.ReLU(inplace=True),
                                     nn.Conv2d(c, 1, 3, padding=1))
@@ -185,6 +199,7 @@ class FineLRCR(nn.Module):
             hidden, new = {}, {}
             for k, v in views.items():
                 x = torch.cat([self.low(self.step_inputs(v, views[other[k]], disp[k], induced[k], k)), att[k]], dim=1)
+                x = self.with_context(x)
                 hidden[k], states[k] = self.recurrence(x, states[k])
                 update = self.cfg.max_update * torch.tanh(self.update(torch.cat([hidden[k], x], dim=1)))
                 new[k] = disp[k] + self.full(update, size)
@@ -197,6 +212,15 @@ class FineLRCR(nn.Module):
             if step_times is not None:
                 step_times[f"fine_lrcr_step_{step + 1}"] = round((time.perf_counter() - t) * 1000.0, 2)
         return out
+
+    def with_context(self, x: Tensor) -> Tensor:
+        """The recurrence's inputs with the context branch's channels appended (as they are without one)."""
+        if self.context is None:
+            return x
+        f = self.cfg.context
+        ctx = self.context(F.avg_pool2d(x, f, ceil_mode=True))
+        ctx = F.interpolate(ctx, size=tuple(x.shape[-2:]), mode="bilinear", align_corners=False)
+        return torch.cat([x, ctx.contiguous(memory_format=torch.channels_last)], dim=1)
 
     def full(self, x: Tensor, size: tuple[int, ...]) -> Tensor:
         """The recurrence's resolution -> the working resolution (bilinear), contiguous."""

@@ -86,6 +86,9 @@ class TrainConfig:
     crop_rows: int = 48
     augment: bool = False  # random upside-down and mirrored (views swapped) strips
     synthetic_pairs: int = 0  # generated pairs (data.height x data.width, data.synthetic) beside the real ones
+    # the training pairs also captured at these working scales (the preset's ``scale`` replaced): the same images
+    # seen as a camera of lower resolution would see them (validation stays at the preset's scale)
+    train_scales: list[float] = field(default_factory=list)
     cache_dir: str | None = "runs/cache"  # training volumes shared by runs with the same inputs (None: off)
 
     def __post_init__(self) -> None:
@@ -104,6 +107,8 @@ class TrainConfig:
             raise InputError(f"l1_cap must be 0 (plain L1) or a positive number of pixels, not {self.l1_cap!r}")
         if not 0.0 < self.step_gamma <= 1.0:
             raise InputError(f"step_gamma must be in (0, 1], not {self.step_gamma!r}")
+        if any(not 0.05 <= float(x) <= 1.0 for x in self.train_scales):
+            raise InputError(f"train_scales must be scales in [0.05, 1], not {self.train_scales!r}")
         if self.optimizer not in ("adam", "sgd"):
             raise InputError(f"optimizer must be adam or sgd, not {self.optimizer!r}")
 

@@ -2,7 +2,8 @@
 
 Every pair (the real ones, and ``synthetic_pairs`` generated ones when asked for) goes once through the
 preset's chain up to what the working-resolution LRCR refines (cost volumes, the coarse read-out, the
-left-right fill: :meth:`StereoPipeline.refinement_inputs`), at its own disparity range.
+left-right fill: :meth:`StereoPipeline.refinement_inputs`), at its own disparity range; with ``train_scales``
+the real training pairs go through it again at each of those working scales.
 Training then runs the LRCR on random strips of ``crop_rows`` rows of those inputs (both views, ``steps`` steps)
 against the left ground truth at the working resolution; the loss at each step is a smooth L1 truncated at
 ``l1_cap`` pixels, later steps weighted more (``step_gamma``). With ``augment`` each strip is also turned upside
@@ -228,6 +229,9 @@ def train_fine_lrcr(cfg: TrainConfig) -> Path:
     print("capturing the training pairs' inputs", flush=True)
     chain = load_stereo_model(preset)
     train = capture_pairs(chain, folder_samples(train_folder))
+    for scale in cfg.train_scales:
+        print(f"capturing the training pairs' inputs at scale {scale}", flush=True)
+        train += capture_pairs(load_stereo_model(replace(preset, scale=float(scale))), folder_samples(train_folder))
     if cfg.synthetic_pairs:
         train += capture_pairs(chain, synthetic_samples(cfg))
     print("capturing the validation pairs' inputs", flush=True)
