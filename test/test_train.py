@@ -93,6 +93,8 @@ def test_step_weights_are_the_paper_mean_or_favour_later_steps(tmp_path: Path):
         load_train_config(write_config(tmp_path / "a.yaml"), {"step_gamma": 0.0})
     with pytest.raises(InputError, match="train_scales"):
         load_train_config(write_config(tmp_path / "a.yaml"), {"train_scales": [0.5, 2.0]})
+    with pytest.raises(InputError, match="train_scales"):
+        load_train_config(write_config(tmp_path / "a.yaml"), {"train_scales": 0.5})
 
 
 def test_bad_lrcr_settings_in_a_training_config_are_one_clear_error(tmp_path: Path):

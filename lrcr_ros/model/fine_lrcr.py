@@ -39,7 +39,7 @@ class FineLRCRConfig:
     max_update: float = 2.0  # a step moves a pixel by at most this many working pixels
     comparative_channels: int = 8
     # a context branch: each step's inputs averaged down by this further factor, three dilated convolutions
-    # (dilation 1, 2, 4: a reach of about 28 x context working pixels at downsample 2) and upsampled back as
+    # (dilation 1, 2, 4: a reach of about 7 x context x downsample working pixels) and upsampled back as
     # ``channels`` more input channels of the recurrence and the update (0: none)
     context: int = 0
     # how the right view's starting estimate is filled where it fails the left-right check: "background" (from

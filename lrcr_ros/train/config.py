@@ -107,8 +107,9 @@ class TrainConfig:
             raise InputError(f"l1_cap must be 0 (plain L1) or a positive number of pixels, not {self.l1_cap!r}")
         if not 0.0 < self.step_gamma <= 1.0:
             raise InputError(f"step_gamma must be in (0, 1], not {self.step_gamma!r}")
-        if any(not 0.05 <= float(x) <= 1.0 for x in self.train_scales):
-            raise InputError(f"train_scales must be scales in [0.05, 1], not {self.train_scales!r}")
+        if not isinstance(self.train_scales, list) or any(
+                not isinstance(x, (int, float)) or not 0.05 <= float(x) <= 1.0 for x in self.train_scales):
+            raise InputError(f"train_scales must be a list of scales in [0.05, 1], not {self.train_scales!r}")
         if self.optimizer not in ("adam", "sgd"):
             raise InputError(f"optimizer must be adam or sgd, not {self.optimizer!r}")
 
