@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # The README's results on the committed weights: the benchmark (default, fast and the WTA baselines against
 # StereoSGBM at the same range, 640x480; default and fast again, three times 9 runs, for the latency row, and
-# default against the previous default, config/examples/default_coarse_lrcr.yaml), the
-# real pairs of ../shared/realdev per domain (SGBM, default, fast and both at --steps 0, each pair at its own
-# range), Motorcycle (every step of default and fast, t = 0 the refinement skipped, beside the raw MC-CNN WTA
-# and SGBM), default and fast again with the cost network in float32 (what a CPU without AVX-512 BF16 runs;
-# where it has it, auto picks bfloat16), and the scale trade of the presets table (config/examples/). Run it on
-# an otherwise idle machine (stop any training first: the benchmark times are wall times).
+# default against the previous default, config/examples/default_coarse_lrcr.yaml), the real pairs of
+# ../shared/realdev per domain (SGBM, default, fast and both at --steps 0, each pair at its own range),
+# Motorcycle (every step of default and fast, t = 0 the refinement skipped, beside the raw MC-CNN WTA and SGBM;
+# default against its three ablations there and on realdev), default and fast again with the cost network in
+# float32 (what a CPU without AVX-512 BF16 runs; where it has it, auto picks bfloat16), and the scale trade of
+# the presets table (config/examples/). Run it on an otherwise idle machine (stop any training first: the
+# benchmark times are wall times).
 #   bash scripts/readme_results.sh [OUT]      (default OUT=out/results; REALDEV=../shared/realdev)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,6 +29,12 @@ $PY -m lrcr_ros evaluate --dataset pairs --root "$REALDEV" --model default --mod
     --output "$OUT/pairs"
 $PY -m lrcr_ros evaluate --dataset motorcycle --rows mccnn_wta --model default --model fast --threads 2 \
     --output "$OUT/motorcycle"
+# default's refinement against its three ablations (config/presets/default_{wo_atten,wo_comp,nonrecurrent}.yaml,
+# trained by scripts/train_fine_ablations.sh the same way): Motorcycle (held out) and realdev (in-sample)
+$PY -m lrcr_ros evaluate --dataset motorcycle --rows --model default --model default_wo_atten \
+    --model default_wo_comp --model default_nonrecurrent --threads 2 --output "$OUT/motorcycle_ablations"
+$PY -m lrcr_ros evaluate --dataset pairs --root "$REALDEV" --rows --no-steps-zero --threads 2 \
+    --model default_wo_atten --model default_wo_comp --model default_nonrecurrent --output "$OUT/pairs_ablations"
 $PY -m lrcr_ros benchmark --presets default,fast --sizes 640x480 --runs 3 --threads 2 --precision float32 \
     --cold-start none --max-steps 1 --output "$OUT/benchmark_float32"
 # the README's scale trade: default's and fast's chains at other scales (config/examples/), realdev and 640x480

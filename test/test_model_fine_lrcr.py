@@ -98,7 +98,50 @@ def test_gradients_reach_every_parameter_through_the_steps(context: int):
 
 @pytest.mark.parametrize("settings,text", [({"taps": 5, "radius": 4}, "taps"), ({"downsample": 3}, "downsample"),
                                            ({"channels": 0}, "channels"), ({"chanels": 8}, "unknown"),
-                                           ({"context": 3}, "context")])
+                                           ({"context": 3}, "context"), ({"variant": "wo_x"}, "variant")])
 def test_bad_settings_are_one_clear_error(settings: dict, text: str):
     with pytest.raises(InputError, match=text):
         FineLRCRConfig.from_dict(settings)
+
+
+def trained(cfg: FineLRCRConfig) -> FineLRCR:
+    model = FineLRCR(cfg).eval()
+    torch.manual_seed(0)
+    torch.nn.init.normal_(model.update[-1].weight, std=0.1)  # past the identity start
+    return model
+
+
+def test_the_wo_comp_ablation_never_compares_the_views():
+    model = trained(FineLRCRConfig(variant="wo_comp"))
+    assert model.comparative is None
+    left, right = views()
+    moved = FineView(right.disparity + 3.0, right.window, right.centre, right.image)  # another right disparity
+    with torch.no_grad():
+        a, b = model(left, right, 3), model(left, moved, 3)
+    for (d_a, _, att_a, _), (d_b, _, _, _) in zip(a, b):
+        assert torch.equal(d_a, d_b)  # the left view's refinement does not read the right view's disparity
+        assert float(att_a.abs().max()) == 0.0  # and it has no error map
+        assert not torch.equal(d_a, left.disparity)
+
+
+def test_the_wo_atten_ablation_feeds_and_publishes_the_hand_made_map():
+    from lrcr_ros.model.comparative import consistency_error
+    from lrcr_ros.model.fine_lrcr import induced_disparity
+
+    model = trained(FineLRCRConfig(variant="wo_atten", downsample=1))
+    assert model.comparative is None
+    left, right = views()
+    with torch.no_grad():
+        for d_l, d_r, a_l, a_r in model(left, right, 2):
+            torch.testing.assert_close(a_l, consistency_error(d_l, induced_disparity(d_l, d_r, "left")))
+            torch.testing.assert_close(a_r, consistency_error(d_r, induced_disparity(d_r, d_l, "right")))
+
+
+def test_the_nonrecurrent_ablation_runs_one_step_and_the_full_model_keeps_its_weights():
+    left, right = views()
+    with torch.no_grad():
+        assert len(trained(FineLRCRConfig(variant="nonrecurrent"))(left, right, 4)) == 1
+    full = set(FineLRCR(FineLRCRConfig()).state_dict())
+    assert {k for k in full if k.startswith("comparative.")}
+    assert set(FineLRCR(FineLRCRConfig(variant="wo_atten")).state_dict()) == {
+        k for k in full if not k.startswith("comparative.")}

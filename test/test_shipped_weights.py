@@ -97,13 +97,18 @@ SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resol
                                                        "full_res_step": True, "full_res_radius": 4,
                                                        "full_res_window": 4, "full_res_p1": 0.4,
                                                        "full_res_p2": 4.0}})}
+# default's ablations (the working-resolution LRCR's variants, each with its own fine_lrcr weights): default's
+# differences, their own fine_lrcr block
+SHARED_WEIGHTS.update({f"default_{v}": ("default", {**SHARED_WEIGHTS["default"][1],
+                                                   "fine_lrcr": resolve_model(f"default_{v}").fine_lrcr})
+                       for v in ("wo_atten", "wo_comp", "nonrecurrent")})
 
 
 def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
     """``--model lrcr_ros/weights/X.pt`` runs the pipeline and LRCR settings its weights were trained with, and
     the preset that ships them the same but for the differences declared in :data:`SHARED_WEIGHTS` (``default``
     and ``fast`` run coarse.pt at other scales than its training's 1/2, and refill where its attention exceeds
-    0.5; ``default`` adds its working-resolution LRCR)."""
+    0.5; ``default`` and its ablations add their working-resolution LRCR)."""
     checked = 0
     for name in preset_names():
         preset = resolve_model(name)

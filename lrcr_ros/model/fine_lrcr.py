@@ -9,7 +9,8 @@ down by ``downsample``; the ConvLSTMs, the update and the error map run there, a
 are upsampled (bilinear) back. With ``context`` a small branch of dilated convolutions sees each step's inputs
 at a further reduced resolution and adds what it finds to the recurrence's inputs, so that a step can use
 evidence from farther than its 3x3 convolutions reach. The last update convolution starts at zero, so an
-untrained module returns its input.
+untrained module returns its input. ``variant`` gives the paper's three ablations (w/o atten, w/o comp,
+non-recurrent) of the same module.
 """
 from __future__ import annotations
 
@@ -25,6 +26,9 @@ from ..errors import InputError
 from .comparative import consistency_error
 from .convlstm import StackedConvLSTM
 from .warp import column_grid, sample_rows
+
+
+VARIANTS = ("full", "wo_atten", "wo_comp", "nonrecurrent")
 
 
 @dataclass(frozen=True)
@@ -46,6 +50,10 @@ class FineLRCRConfig:
     # its nearest consistent neighbour; the fill the right view gets alone, a fraction of the guided fill's
     # time) or "as_left" (the preset's lr_fill, as the left view)
     right_view_fill: str = "background"
+    # the paper's ablations (Table 1): "full"; "wo_atten" (the hand-made map 1 - exp(-|D - D'|) in place of the
+    # learned one); "wo_comp" (no comparison of the views: no error map, no left-right difference inputs);
+    # "nonrecurrent" (one step; its map is the hand-made one)
+    variant: str = "full"
     weights: str | None = None  # checkpoint file under lrcr_ros/weights (or a path) holding ``fine_lrcr``
 
     def __post_init__(self) -> None:
@@ -58,7 +66,8 @@ class FineLRCRConfig:
                   (self.comparative_channels >= 1, "comparative_channels must be at least 1"),
                   (self.context in (0, 2, 4, 8), "context must be 0 (none), 2, 4 or 8"),
                   (self.right_view_fill in ("background", "as_left"),
-                   "right_view_fill must be background or as_left")]
+                   "right_view_fill must be background or as_left"),
+                  (self.variant in VARIANTS, f"variant must be one of {', '.join(VARIANTS)}")]
         for ok, text in checks:
             if not ok:
                 raise InputError(f"fine_lrcr: {text}")
@@ -162,8 +171,11 @@ class FineLRCR(nn.Module):
                                     nn.Conv2d(c, 1, 3, padding=1))
         nn.init.zeros_(self.update[-1].weight)
         nn.init.zeros_(self.update[-1].bias)
-        self.comparative = nn.Sequential(nn.Conv2d(c + 2, cfg.comparative_channels, 3, padding=1),
-                                         nn.ReLU(inplace=True), nn.Conv2d(cfg.comparative_channels, 1, 3, padding=1))
+        self.comparative = None
+        if cfg.variant == "full":  # the learned error map (the ablations have none)
+            self.comparative = nn.Sequential(nn.Conv2d(c + 2, cfg.comparative_channels, 3, padding=1),
+                                             nn.ReLU(inplace=True),
+                                             nn.Conv2d(cfg.comparative_channels, 1, 3, padding=1))
 
     def step_inputs(self, view: FineView, other: FineView, disp: Tensor, induced: Tensor, name: str) -> Tensor:
         """The step's input channels computed at the working resolution (all but the attention map); ``induced``:
@@ -172,7 +184,10 @@ class FineLRCR(nn.Module):
         inside = ((cols >= 0) & (cols <= disp.shape[-1] - 1)).to(disp.dtype)
         photometric = (view.image - sample_rows(other.image, cols)).abs()
         costs = costs_at(view.window, disp - view.centre, self.cfg.taps)
-        return torch.cat([costs, difference_channels(disp - induced), inside, view.image, 4 * photometric], dim=1)
+        diff = difference_channels(disp - induced)
+        if self.cfg.variant == "wo_comp":  # the views are not compared
+            diff = torch.zeros_like(diff)
+        return torch.cat([costs, diff, inside, view.image, 4 * photometric], dim=1)
 
     def low(self, x: Tensor) -> Tensor:
         """Working resolution -> the recurrence's (area average), channels-last for the convolutions."""
@@ -185,12 +200,14 @@ class FineLRCR(nn.Module):
         """``steps`` (default: the config's) steps; ``step_times`` receives each step's milliseconds
         (``fine_lrcr_step_1`` ...)."""
         steps = self.cfg.steps if steps is None else int(steps)
+        if self.cfg.variant == "nonrecurrent":
+            steps = min(steps, 1)
         views = {"left": left, "right": right}
         other = {"left": "right", "right": "left"}
         disp = {k: v.disparity for k, v in views.items()}
         # each view's partner disparities, once per estimate: the comparative branch and the next step read them
         induced = {k: induced_disparity(disp[k], disp[other[k]], k) for k in views}
-        att = {k: self.low(consistency_error(disp[k], induced[k])) for k in views}
+        att = {k: self.error_map(None, disp[k], induced[k]) for k in views}
         states: dict[str, Any] = {k: None for k in views}
         size = tuple(left.disparity.shape[-2:])
         out = []
@@ -205,13 +222,22 @@ class FineLRCR(nn.Module):
                 new[k] = disp[k] + self.full(update, size)
             disp = new
             induced = {k: induced_disparity(disp[k], disp[other[k]], k) for k in views}
-            for k in views:
-                diff = self.low(disp[k] - induced[k])
-                att[k] = torch.sigmoid(self.comparative(torch.cat([hidden[k], difference_channels(diff)], dim=1)))
+            att = {k: self.error_map(hidden[k], disp[k], induced[k]) for k in views}
             out.append((disp["left"], disp["right"], self.full(att["left"], size), self.full(att["right"], size)))
             if step_times is not None:
                 step_times[f"fine_lrcr_step_{step + 1}"] = round((time.perf_counter() - t) * 1000.0, 2)
         return out
+
+    def error_map(self, hidden: Tensor | None, disp: Tensor, induced: Tensor) -> Tensor:
+        """A view's error (attention) map at the recurrence's resolution: learned from the hidden state and the
+        left-right difference (the full model, after a step), the hand-made ``1 - exp(-|D - D'|)`` (before the
+        first step, and always without the learned map), or zeros (the views not compared)."""
+        if self.cfg.variant == "wo_comp":
+            return self.low(torch.zeros_like(disp))
+        if hidden is None or self.comparative is None:
+            return self.low(consistency_error(disp, induced))
+        diff = difference_channels(self.low(disp - induced))
+        return torch.sigmoid(self.comparative(torch.cat([hidden, diff], dim=1)))
 
     def with_context(self, x: Tensor) -> Tensor:
         """The recurrence's inputs with the context branch's channels appended (as they are without one)."""
