@@ -25,7 +25,7 @@ from torch import Tensor, nn
 from ..errors import InputError
 from .comparative import consistency_error
 from .convlstm import StackedConvLSTM
-from .warp import column_grid, sample_rows
+from .warp import column_grid, left_to_right, right_to_left, sample_rows
 
 
 VARIANTS = ("full", "wo_atten", "wo_comp", "nonrecurrent")
@@ -127,8 +127,9 @@ def partner_columns(disp: Tensor, view: str) -> Tensor:
 
 
 def induced_disparity(disp: Tensor, disp_other: Tensor, view: str) -> Tensor:
-    """The other view's disparity at each pixel's match (``D'`` of the paper's comparative branch)."""
-    return sample_rows(disp_other, partner_columns(disp, view))
+    """The other view's disparity at each pixel's match (``D'`` of the paper's comparative branch): warp.py's
+    :func:`right_to_left` for the left view, :func:`left_to_right` for the right."""
+    return right_to_left(disp, disp_other) if view == "left" else left_to_right(disp, disp_other)
 
 
 def difference_channels(diff: Tensor) -> Tensor:

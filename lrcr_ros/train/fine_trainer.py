@@ -228,10 +228,11 @@ def train_fine_lrcr(cfg: TrainConfig) -> Path:
     seed_everything(cfg.seed)
     print("capturing the training pairs' inputs", flush=True)
     chain = load_stereo_model(preset)
-    train = capture_pairs(chain, folder_samples(train_folder))
-    for scale in cfg.train_scales:
+    real = list(folder_samples(train_folder)) if cfg.train_scales else folder_samples(train_folder)
+    train = capture_pairs(chain, real)
+    for scale in cfg.train_scales:  # the same pairs, read once, at other working scales
         print(f"capturing the training pairs' inputs at scale {scale}", flush=True)
-        train += capture_pairs(load_stereo_model(replace(preset, scale=float(scale))), folder_samples(train_folder))
+        train += capture_pairs(load_stereo_model(replace(preset, scale=float(scale))), real)
     if cfg.synthetic_pairs:
         train += capture_pairs(chain, synthetic_samples(cfg))
     print("capturing the validation pairs' inputs", flush=True)

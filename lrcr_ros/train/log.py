@@ -25,7 +25,8 @@ class CSVLog:
         """Remove the rows of iterations after ``iteration``: a run resumed from that state redoes them."""
         with self.path.open(newline="") as f:
             rows = list(csv.reader(f))
-        kept = rows[:1] + [r for r in rows[1:] if int(r[0]) <= iteration]
+        k = self.columns.index("iteration")
+        kept = rows[:1] + [r for r in rows[1:] if int(r[k]) <= iteration]
         if len(kept) != len(rows):
             with self.path.open("w", newline="") as f:
                 csv.writer(f).writerows(kept)
