@@ -20,7 +20,7 @@ from .model.disparity import parabola_subpixel, winner_takes_all
 from .model.fine_lrcr import FineView
 from .model.full_res_step import full_res_subpixel
 from .model.precision import dtype_name, resolve_precision
-from .model.postprocess import (PostProcessConfig, filter_disparity, left_right_fill, upsample_disparity,
+from .model.postprocess import (PostProcessConfig, filter_disparity, left_right_fill, refill, upsample_disparity,
                                upsample_map)
 from .model.stereo_model import PairFeatures, StereoModel, load_stereo_model
 from .presets import Preset, resolve_model
@@ -299,7 +299,23 @@ class StereoPipeline:
         left, right = self.fine_views(vol_l, vol_r, start[-1], guides)
         out = self.model.fine(left, right, steps, step_times=timings)
         timings["fine_lrcr"] = _ms(t)
-        return (out if every_step else out[-1:]), steps
+        out = out if every_step else out[-1:]
+        if self.postprocess.error_refill > 0:
+            t = time.perf_counter()
+            out = [self._error_refill(s, guides, right_view) for s in out]
+            timings["error_refill"] = _ms(t)
+        return out, steps
+
+    def _error_refill(self, step: tuple[Tensor, ...], guides: tuple[np.ndarray, np.ndarray], right_view: bool
+                      ) -> tuple[Tensor, ...]:
+        """One step's (disp_l, disp_r, att_l, att_r) with the pixels whose error map exceeds ``error_refill``
+        refilled by the preset's ``lr_fill`` (the right view only when ``right_view``, by its own fill)."""
+        d_l, d_r, a_l, a_r = step
+        tau = self.postprocess.error_refill
+        d_l = refill(d_l, a_l > tau, "left", guides[0], self.postprocess)
+        if right_view:
+            d_r = refill(d_r, a_r > tau, "right", guides[1], self._right_fill_config())
+        return d_l, d_r, a_l, a_r
 
     def fine_views(self, vol_l: Tensor, vol_r: Tensor, start: tuple[Tensor, ...],
                    guides: tuple[np.ndarray, np.ndarray]) -> tuple[FineView, FineView]:

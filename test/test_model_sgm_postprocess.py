@@ -7,7 +7,7 @@ import torch
 
 from lrcr_ros.model.disparity import winner_takes_all
 from lrcr_ros.model.postprocess import (PostProcessConfig, fill_holes_from_left, filter_disparity,
-                                       joint_bilateral_filter, left_right_fill, weighted_median_fill)
+                                       joint_bilateral_filter, left_right_fill, refill, weighted_median_fill)
 from lrcr_ros.model.sgm import SGMConfig, _aggregate_rows, sgm_aggregate
 from lrcr_ros.model.stereo_model import StereoModel
 from lrcr_ros.presets import Preset
@@ -83,11 +83,22 @@ def test_left_right_fill_also_refills_the_pixels_of_an_extra_mask():
     assert left_right_fill(disp, induced, 1.0, "left", also=also).flatten().tolist() == [4.0, 6.0, 6.0, 5.0, 5.0]
 
 
-def test_attention_fill_setting_is_checked():
+def test_attention_fill_and_error_refill_settings_are_checked():
     assert PostProcessConfig(attention_fill=0.5).attention_fill == 0.5
+    assert PostProcessConfig(error_refill=0.4).error_refill == 0.4
     for bad in (-0.1, 1.0):
         with pytest.raises(ValueError, match="attention_fill"):
             PostProcessConfig(attention_fill=bad)
+        with pytest.raises(ValueError, match="error_refill"):
+            PostProcessConfig(error_refill=bad)
+
+
+def test_refill_replaces_exactly_the_flagged_pixels_from_the_background_side():
+    disp = torch.tensor([[[[4.0, 6.0, 7.0, 9.0, 5.0]]]])
+    flagged = torch.tensor([[[[False, False, True, True, False]]]])
+    assert refill(disp, flagged, "left").flatten().tolist() == [4.0, 6.0, 6.0, 6.0, 5.0]
+    assert refill(disp, flagged, "right").flatten().tolist() == [4.0, 6.0, 5.0, 5.0, 5.0]
+    assert refill(disp, torch.zeros_like(flagged), "left") is disp  # nothing flagged: the input itself
 
 
 def test_weighted_median_by_hand():

@@ -177,3 +177,56 @@ def test_a_resumed_run_drops_the_log_rows_it_redoes(tmp_path: Path):
         log.write({"iteration": it, "loss": 1.0})
     CSVLog(tmp_path / "log.csv", ["iteration", "loss"]).drop_after(50)  # resumed from iteration 50
     assert [r["iteration"] for r in read_log(tmp_path / "log.csv")] == ["25", "50"]
+
+
+def test_the_error_map_loss_counts_the_maps_cross_entropy_against_the_steps_errors():
+    """strip_loss with error_weight: a map of 0.5 everywhere costs ln 2 per pixel whatever is wrong; a map that
+    flags exactly the pixels off by more than the threshold costs (almost) nothing; only valid pixels count."""
+    from lrcr_ros.train.fine_trainer import strip_loss
+
+    gt = torch.zeros(1, 1, 1, 4)
+    disp = torch.tensor([[[[0.0, 0.5, 3.0, 9.0]]]])
+    valid = torch.tensor([[[[True, True, True, False]]]])
+    half = torch.full_like(gt, 0.5)
+    base = strip_loss([(disp, disp, half, half)], gt, valid, 8.0, 1.0)
+    with_map = strip_loss([(disp, disp, half, half)], gt, valid, 8.0, 1.0, error_weight=2.0, error_threshold=2.0)
+    assert float(with_map - base) == pytest.approx(2.0 * np.log(2.0), rel=1e-5)
+    right = torch.tensor([[[[0.0, 0.0, 1.0, 0.0]]]])  # flags the one valid pixel off by more than 2 px
+    exact = strip_loss([(disp, disp, right, right)], gt, valid, 8.0, 1.0, error_weight=2.0, error_threshold=2.0)
+    assert float(exact - base) == pytest.approx(0.0, abs=1e-4)
+    wrong = 1.0 - right  # the map inverted: each valid pixel costs -ln(1e-6)
+    assert float(strip_loss([(disp, disp, wrong, wrong)], gt, valid, 8.0, 1.0, error_weight=1.0) - base) \
+        == pytest.approx(-np.log(1e-6), rel=1e-3)
+
+
+def test_error_refill_refills_the_lrcr_output_where_its_error_map_is_high(tmp_path: Path):
+    """postprocess.error_refill: the pixels of each view whose error map exceeds it are refilled from that view's
+    background side; the pipeline applies it after the LRCR (here a map of 0.95 everywhere: no pixel is left to
+    fill from, so the whole map becomes 0), not at --steps 0, and not when it is above the map."""
+    torch.set_num_threads(1)
+    preset = resolve_model(write_preset(tmp_path))
+    model = FineLRCR(FineLRCRConfig.from_dict(preset.fine_lrcr))
+    with torch.no_grad():
+        model.comparative[-1].weight.zero_()
+        model.comparative[-1].bias.fill_(3.0)  # sigmoid(3) = 0.95 everywhere
+    ckpt = tmp_path / "fine.pt"
+    save_fine_checkpoint(ckpt, preset, model, {"stage": "fine_lrcr", "seed": 0})
+    weights = {**TINY_FINE["fine_lrcr"], "weights": str(ckpt)}
+    left, right = pair()
+    plain = StereoPipeline.from_model(write_preset(tmp_path, name="plain", fine_lrcr=weights))
+    refilled = StereoPipeline.from_model(write_preset(
+        tmp_path, name="refilled", fine_lrcr=weights, postprocess={**TINY_FINE["postprocess"], "error_refill": 0.9}))
+    a, b = plain(left, right), refilled(left, right)
+    assert "error_refill" in b.timings and "error_refill" not in a.timings
+    assert float(np.abs(a.disparity).max()) > 1.0 and not b.disparity.any()
+    np.testing.assert_array_equal(refilled(left, right, steps=0).disparity, plain(left, right, steps=0).disparity)
+    refilled.set_postprocess(error_refill=0.96)  # above the map: nothing flagged
+    np.testing.assert_array_equal(refilled(left, right).disparity, a.disparity)
+    # the values: a band flagged in each view is filled from the left in the left view, from the right in the right
+    d = torch.arange(6.0).view(1, 1, 1, 6)
+    att = torch.tensor([0.0, 0.0, 0.99, 0.99, 0.0, 0.0]).view(1, 1, 1, 6)  # above error_refill (0.96)
+    guides = (np.zeros((1, 6), np.float32), np.zeros((1, 6), np.float32))
+    d_l, d_r, _, _ = refilled._error_refill((d, d, att, att), guides, right_view=True)
+    assert d_l.flatten().tolist() == [0.0, 1.0, 1.0, 1.0, 4.0, 5.0]
+    assert d_r.flatten().tolist() == [0.0, 1.0, 4.0, 4.0, 4.0, 5.0]
+    assert refilled._error_refill((d, d, att, att), guides, right_view=False)[1] is d

@@ -95,6 +95,9 @@ def test_step_weights_are_the_paper_mean_or_favour_later_steps(tmp_path: Path):
         load_train_config(write_config(tmp_path / "a.yaml"), {"train_scales": [0.5, 2.0]})
     with pytest.raises(InputError, match="train_scales"):
         load_train_config(write_config(tmp_path / "a.yaml"), {"train_scales": 0.5})
+    for bad in ({"error_weight": -1.0}, {"error_threshold": 0.0}):
+        with pytest.raises(InputError, match="error_weight must be >= 0 and error_threshold > 0"):
+            load_train_config(write_config(tmp_path / "a.yaml"), bad)
 
 
 def test_bad_lrcr_settings_in_a_training_config_are_one_clear_error(tmp_path: Path):

@@ -30,6 +30,9 @@ class PostProcessConfig(Settings):
     ``attention_fill`` > 0 (with ``lr_check``): the pixels whose attention map (the LRCR's learned error map
     of the last step, resampled to the working resolution; at ``--steps 0`` the hand-made consistency map of
     the coarse winners) exceeds it are refilled too, as if they had failed the check.
+    ``error_refill`` > 0: after the working-resolution LRCR (``fine_lrcr``), the pixels whose learned error map
+    of its last step exceeds it are refilled by ``lr_fill`` (the map trained to flag errors over a few pixels:
+    the training's ``error_weight``); no effect without that LRCR or at ``--steps 0``.
     ``full_res_step``: after upsampling to the input resolution, each pixel's disparity is corrected by ZNCC
     matching of the full-resolution images within ``+-full_res_radius`` pixels (:mod:`.full_res_step`), before
     the median; with ``full_res_p2 > 0`` the offsets' costs are aggregated semi-globally first.
@@ -45,6 +48,7 @@ class PostProcessConfig(Settings):
     fill_sigma_intensity: float = 0.05
     fill_sigma_space: float = 13.0
     attention_fill: float = 0.0  # 0: off; else the attention above which a pixel is refilled too
+    error_refill: float = 0.0  # 0: off; else the working-resolution LRCR's error map above which its output is refilled
     full_res_step: bool = False
     full_res_radius: int = 4
     full_res_window: int = 4
@@ -72,6 +76,8 @@ class PostProcessConfig(Settings):
             raise ValueError("weighted_median_radius must be >= 1 and the weighted-median sigmas > 0")
         if not 0.0 <= self.attention_fill < 1.0:
             raise ValueError(f"attention_fill must be in [0, 1) (0: off), got {self.attention_fill}")
+        if not 0.0 <= self.error_refill < 1.0:
+            raise ValueError(f"error_refill must be in [0, 1) (0: off), got {self.error_refill}")
         if self.full_res_radius < 1 or self.full_res_window < 1:
             raise ValueError("full_res_radius and full_res_window must be >= 1")
         if self.full_res_p1 < 0 or self.full_res_p2 < 0 or self.full_res_gradient_scale < 0:
@@ -202,12 +208,19 @@ def weighted_median_fill_torch(disp: np.ndarray, mask: np.ndarray, guide: np.nda
 def left_right_fill(disp: Tensor, induced: Tensor, threshold: float, view: str, guide: np.ndarray | None = None,
                     cfg: PostProcessConfig | None = None, also: Tensor | None = None) -> Tensor:
     """Refill (1, 1, h, w) ``disp`` where ``|disp - induced| > threshold`` (or where the boolean ``also`` of the
-    same shape is set) from the background side: from the left in the left view, from the right in the right
-    view; then, with ``cfg.lr_fill == 'weighted_median'`` and a [0, 1] ``guide`` of the view at this
-    resolution, by :func:`weighted_median_fill` of the refilled pixels (see :class:`PostProcessConfig`)."""
+    same shape is set): :func:`refill`."""
     bad_t = (disp - induced).abs() > threshold
     if also is not None:
         bad_t = bad_t | also
+    return refill(disp, bad_t, view, guide, cfg)
+
+
+def refill(disp: Tensor, bad_t: Tensor, view: str, guide: np.ndarray | None = None,
+           cfg: PostProcessConfig | None = None) -> Tensor:
+    """Refill (1, 1, h, w) ``disp`` where the boolean ``bad_t`` of the same shape is set, from the background
+    side: from the left in the left view, from the right in the right view; then, with ``cfg.lr_fill ==
+    'weighted_median'`` and a [0, 1] ``guide`` of the view at this resolution, by :func:`weighted_median_fill`
+    of the refilled pixels (see :class:`PostProcessConfig`)."""
     if not bool(bad_t.any()):
         return disp
     bad = bad_t[0, 0].cpu().numpy()

@@ -107,6 +107,9 @@ def live_params(steps: int, postprocess: dict[str, Any]) -> tuple[ParamSpec, ...
         ParamSpec("postprocess.attention_fill", float(postprocess["attention_fill"]), "with lr_check, also refill "
                   "the pixels whose attention exceeds this (0: off; on at 0.5 in default and fast)", live=True,
                   float_range=(0.0, 0.99)),
+        ParamSpec("postprocess.error_refill", float(postprocess["error_refill"]), "after the working-resolution "
+                  "LRCR, refill the pixels whose learned error map exceeds this (0: off)", live=True,
+                  float_range=(0.0, 0.99)),
         ParamSpec("postprocess.full_res_step", bool(postprocess["full_res_step"]), "full-resolution sub-pixel "
                   "step after upsampling (ZNCC of the input images near the disparity; on in fast)", live=True),
         ParamSpec("postprocess.median", bool(postprocess["median"]), "5x5 median filter", live=True),

@@ -89,6 +89,11 @@ class TrainConfig:
     # the training pairs also captured at these working scales (the preset's ``scale`` replaced): the same images
     # seen as a camera of lower resolution would see them (validation stays at the preset's scale)
     train_scales: list[float] = field(default_factory=list)
+    # the working-resolution LRCR's error map supervised too: this weight x the binary cross-entropy of each step's
+    # map against "the step's disparity is off by more than error_threshold working px" (0: the map learns only
+    # through the disparity loss, the paper)
+    error_weight: float = 0.0
+    error_threshold: float = 2.0
     cache_dir: str | None = "runs/cache"  # training volumes shared by runs with the same inputs (None: off)
 
     def __post_init__(self) -> None:
@@ -105,6 +110,9 @@ class TrainConfig:
             raise InputError(f"lrcr must be a mapping of LRCR settings (e.g. {{accumulate: true}}), not {self.lrcr!r}")
         if self.l1_cap < 0:
             raise InputError(f"l1_cap must be 0 (plain L1) or a positive number of pixels, not {self.l1_cap!r}")
+        if self.error_weight < 0 or self.error_threshold <= 0:
+            raise InputError(f"error_weight must be >= 0 and error_threshold > 0, not {self.error_weight!r} and "
+                             f"{self.error_threshold!r}")
         if not 0.0 < self.step_gamma <= 1.0:
             raise InputError(f"step_gamma must be in (0, 1], not {self.step_gamma!r}")
         if not isinstance(self.train_scales, list) or any(

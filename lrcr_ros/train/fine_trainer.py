@@ -32,6 +32,7 @@ from ..data.sample import StereoSample
 from ..errors import InputError
 from ..eval.pairs import geometric_mean, headline_error
 from ..model.fine_lrcr import FineLRCR, FineLRCRConfig, FineView
+from ..model.postprocess import PostProcessConfig, refill
 from ..model.stereo_model import StereoModel, load_stereo_model
 from ..presets import Preset, resolve_model
 from .config import TrainConfig, synthetic_config
@@ -132,28 +133,44 @@ def synthetic_samples(cfg: TrainConfig) -> Iterator[tuple[StereoSample, str]]:
 
 
 def strip_loss(outputs: list[tuple[Tensor, ...]], gt: Tensor, valid: Tensor, cap: float, gamma: float,
-               view: int = 0) -> Tensor:
+               view: int = 0, error_weight: float = 0.0, error_threshold: float = 2.0) -> Tensor:
     """Sum over steps of ``gamma ** (T - t)`` x the mean smooth L1 of view ``view``'s disparity (0 left, 1 right)
-    over ``valid``, each pixel's loss truncated at ``cap`` (0: not truncated)."""
+    over ``valid``, each pixel's loss truncated at ``cap`` (0: not truncated); with ``error_weight`` plus that
+    weight x the mean binary cross-entropy of the view's error map against ``|D_t - gt| > error_threshold``."""
     mask = valid.to(gt.dtype)
+    count = mask.sum().clamp(min=1.0)
     total = gt.new_zeros(())
     steps = len(outputs)
     for t, step in enumerate(outputs, start=1):
         per_pixel = F.smooth_l1_loss(step[view], gt, reduction="none")
         if cap > 0:
             per_pixel = per_pixel.clamp(max=cap)
-        total = total + gamma ** (steps - t) * (per_pixel * mask).sum() / mask.sum().clamp(min=1.0)
+        loss = (per_pixel * mask).sum() / count
+        if error_weight > 0:
+            wrong = ((step[view].detach() - gt).abs() > error_threshold).to(gt.dtype)
+            bce = F.binary_cross_entropy(step[2 + view].clamp(1e-6, 1 - 1e-6), wrong, reduction="none")
+            loss = loss + error_weight * (bce * mask).sum() / count
+        total = total + gamma ** (steps - t) * loss
     return total
 
 
 @torch.no_grad()
-def validation_score(model: FineLRCR, pairs: list[RefinementPair], steps: int) -> float:
-    """Geometric mean over domains of the headline errors after ``steps`` steps (0: the inputs as they are)."""
+def validation_score(model: FineLRCR, pairs: list[RefinementPair], steps: int,
+                     fill: PostProcessConfig | None = None) -> float:
+    """Geometric mean over domains of the headline errors after ``steps`` steps (0: the inputs as they are);
+    with ``fill`` (``error_refill`` > 0) the last step's output refilled where its error map exceeds it, as the
+    pipeline does."""
     was_training = model.training
     model.eval()
     by_domain: dict[str, list[float]] = {}
     for p in pairs:
-        disp = model(p.left, p.right, steps)[-1][0] if steps else p.left.disparity
+        if steps:
+            last = model(p.left, p.right, steps)[-1]
+            disp = last[0]
+            if fill is not None and fill.error_refill > 0:
+                disp = refill(disp, last[2] > fill.error_refill, "left", p.left.image[0, 0].numpy(), fill)
+        else:
+            disp = p.left.disparity
         by_domain.setdefault(p.domain, []).append(p.headline(disp))
     model.train(was_training)
     return geometric_mean([float(np.mean(v)) for v in by_domain.values()])
@@ -246,9 +263,11 @@ def train_fine_lrcr(cfg: TrainConfig) -> Path:
         print(f"resumed at iteration {run.iteration} (best {run.best:.3f})", flush=True)
     log = CSVLog(out / "log.csv", LOG_COLUMNS)
     log.drop_after(run.iteration)  # rows logged after the resume state was saved are redone
+    fill = PostProcessConfig.from_dict(preset.postprocess)  # the validation refills as the pipeline does
     baseline = validation_score(model, val, 0)
     if run.iteration == 0:
-        log.write({"iteration": 0, "val_geo": validation_score(model, val, cfg.steps), "val_geo_steps0": baseline})
+        log.write({"iteration": 0, "val_geo": validation_score(model, val, cfg.steps, fill),
+                   "val_geo_steps0": baseline})
     print(f"validation pairs, steps 0: {baseline:.3f}", flush=True)
     model.train()
     t0, losses = time.time() - run.seconds, []
@@ -257,7 +276,7 @@ def train_fine_lrcr(cfg: TrainConfig) -> Path:
         if int(strip.valid.sum()) < 100:
             continue
         loss = strip_loss(model(strip.left, strip.right, cfg.steps), strip.gt, strip.valid, cfg.l1_cap,
-                          cfg.step_gamma, strip.labelled_view)
+                          cfg.step_gamma, strip.labelled_view, cfg.error_weight, cfg.error_threshold)
         run.opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
@@ -266,7 +285,7 @@ def train_fine_lrcr(cfg: TrainConfig) -> Path:
         run.iteration += 1
         it, row = run.iteration, {}
         if it % cfg.val_every_iterations == 0 or it == cfg.iterations:
-            score = validation_score(model, val, cfg.steps)
+            score = validation_score(model, val, cfg.steps, fill)
             row = {"val_geo": score, "val_geo_steps0": baseline}
             if score < run.best:
                 run.best = score
