@@ -13,6 +13,8 @@ errors (working resolution, input pixels), on all pairs, the five validation pai
   ``p > tau``; also a confidence-weighted median (sources weighted by ``(1 - p)^2``, flagged pixels not sources);
 * the LRCR's own error map (``A > tau``).
 
+Also each map's AUC as a detector of those errors (the mean over pairs).
+
     .venv/bin/python scripts/error_detector_study.py [--root DIR] [--iterations N] [--threads N]
 """
 from __future__ import annotations
@@ -79,7 +81,7 @@ def train_detector(inputs: list[Tensor], targets: list[Tensor], valid: list[Tens
         loss.backward()
         opt.step()
         if it % 500 == 0:
-            print(f"  detector iteration {it}: loss {float(loss) / batch:.3f} ({time.time() - t0:.0f} s)", flush=True)
+            print(f"  detector iteration {it}: loss {float(loss.detach()) / batch:.3f} ({time.time() - t0:.0f} s)", flush=True)
     return net.eval()
 
 
@@ -143,7 +145,9 @@ def main() -> None:
         guide = p.left.image[0, 0].numpy()
         valid = p.valid[0, 0].numpy()
         err = (o[0] - p.gt).abs()
-        r = {"LRCR": p.headline(o[0]), "AUC": auc(prob[0, 0].numpy()[valid], targets[i][0, 0].numpy()[valid] > 0)}
+        wrong = targets[i][0, 0].numpy()[valid] > 0
+        r = {"LRCR": p.headline(o[0]), "AUC": auc(prob[0, 0].numpy()[valid], wrong),
+             "AUC of the LRCR's map": auc(o[2][0, 0].numpy()[valid], wrong)}
         for k in (1, 2, 4, 8):
             r[f"oracle > {k}"] = p.headline(refill(o[0], (err > k) & p.valid, "left", guide, fill))
         for tau in (0.5, 0.7, 0.9):
@@ -161,7 +165,7 @@ def main() -> None:
                           ("training (12)", train_names & set(rows))):
         cells = []
         for k in keys:
-            if k == "AUC":
+            if k.startswith("AUC"):
                 cells.append(f"{np.mean([rows[n][1][k] for n in names]):.3f}")
                 continue
             by_domain: dict[str, list[float]] = {}

@@ -103,7 +103,7 @@ def test_the_fine_lrcr_stage_trains_on_real_and_generated_pairs_resumes_and_ship
     cfg = {"stage": "fine_lrcr", "preset": TINY_FINE, "name": "tf", "output": str(tmp_path / "run"), "steps": 2,
            "iterations": 4, "crop_rows": 12, "lr": 0.001, "seed": 0, "threads": 1, "l1_cap": 8.0,
            "step_gamma": 0.8, "val_every_iterations": 2, "augment": True, "synthetic_pairs": 1,
-           "train_scales": [0.25],
+           "train_scales": [0.25], "error_weight": 0.5,
            "validation_pairs": {"root": str(pairs), "names": ["kitti_b"]},
            "data": {"height": 32, "width": 96, "seed": 3, "synthetic": {"max_disparity": 24},
                     "real_pairs": {"root": str(pairs), "names": ["mb_a", "mb_c"]}}}
@@ -142,6 +142,10 @@ def test_the_fine_lrcr_stage_refuses_a_preset_without_one_and_missing_pairs(tmp_
         train_fine_lrcr(load_train_config(cfg_path))
     cfg_path.write_text(yaml.safe_dump({**base, "preset": TINY_FINE}))
     with pytest.raises(InputError, match="real_pairs and validation_pairs"):
+        train_fine_lrcr(load_train_config(cfg_path))
+    wo_atten = {**TINY_FINE, "fine_lrcr": {**TINY_FINE["fine_lrcr"], "variant": "wo_atten"}}
+    cfg_path.write_text(yaml.safe_dump({**base, "preset": wo_atten, "error_weight": 1.0}))
+    with pytest.raises(InputError, match="error_weight supervises the learned error map"):
         train_fine_lrcr(load_train_config(cfg_path))
 
 

@@ -8,6 +8,8 @@ Training then runs the LRCR on random strips of ``crop_rows`` rows of those inpu
 against the left ground truth at the working resolution; the loss at each step is a smooth L1 truncated at
 ``l1_cap`` pixels, later steps weighted more (``step_gamma``). With ``augment`` each strip is also turned upside
 down and seen in a mirror (views swapped, the loss then on the right view), each at random half the time.
+With ``error_weight`` the error map of each step is supervised too (binary cross-entropy against "off by more than
+``error_threshold`` working px"), and the validation refills as the preset's ``error_refill`` says.
 Every ``val_every_iterations`` the validation pairs are scored (each domain's headline error at the working
 resolution, geometric mean over domains) and the best so far is kept as ``best.pt``; ``resume.pt`` (weights,
 optimiser, iteration, random state) lets an interrupted run go on where it stopped.
@@ -233,6 +235,8 @@ def train_fine_lrcr(cfg: TrainConfig) -> Path:
         torch.set_num_threads(int(cfg.threads))
     preset = fine_training_preset(cfg)
     fcfg = fine_config(preset)
+    if cfg.error_weight > 0 and fcfg.variant != "full":
+        raise InputError(f"error_weight supervises the learned error map, which variant {fcfg.variant!r} has not")
     if cfg.crop_rows % fcfg.downsample:
         raise InputError(f"crop_rows {cfg.crop_rows} must be a multiple of fine_lrcr.downsample {fcfg.downsample}")
     specs = (cfg.data.real_pairs or {}, cfg.validation_pairs or {})
