@@ -18,11 +18,5 @@ if [[ -z "${SHIP_ONLY:-}" ]]; then
   fi
   $PY -m lrcr_ros train --config config/train/default_fine.yaml --no-progress
 fi
-test -f "$R/best.pt" || { echo "no $R/best.pt yet: the run has not validated" >&2; exit 1; }
-cp "$R/best.pt" "$W/fine_lrcr.pt"
-mkdir -p "$L"
-cp "$R/log.csv" "$R/config.json" "$R/best.json" "$R/resume.pt" "$L/"
-$PY - <<PYEOF
-from lrcr_ros.train.log import plot_curves
-plot_curves("$R/log.csv", "$L/curves.png", "working-resolution LRCR (config/train/default_fine.yaml)")
-PYEOF
+source scripts/ship_fine_run.sh
+ship_fine_run "$R" "$W/fine_lrcr.pt" "$L" "working-resolution LRCR (config/train/default_fine.yaml)" resume.pt

@@ -8,6 +8,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
+source scripts/ship_fine_run.sh
 W=lrcr_ros/weights
 VARIANTS=("$@")
 [[ ${#VARIANTS[@]} -gt 0 ]] || VARIANTS=(wo_atten wo_comp nonrecurrent)
@@ -15,11 +16,6 @@ for variant in "${VARIANTS[@]}"; do
   R=runs/default/fine_$variant
   L=$W/logs/fine_lrcr_$variant
   $PY -m lrcr_ros train --config "config/train/default_fine_$variant.yaml" --no-progress
-  cp "$R/best.pt" "$W/fine_lrcr_$variant.pt"
-  mkdir -p "$L"
-  cp "$R/log.csv" "$R/config.json" "$R/best.json" "$L/"
-  $PY - <<PYEOF
-from lrcr_ros.train.log import plot_curves
-plot_curves("$R/log.csv", "$L/curves.png", "working-resolution LRCR, $variant ablation (config/train/default_fine_$variant.yaml)")
-PYEOF
+  ship_fine_run "$R" "$W/fine_lrcr_$variant.pt" "$L" \
+    "working-resolution LRCR, $variant ablation (config/train/default_fine_$variant.yaml)"
 done

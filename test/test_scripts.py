@@ -103,3 +103,21 @@ def test_coarse_oracle_reports_every_variant_and_its_steps0_is_the_pipelines(tmp
     # the truth as the coarse disparity helps on these synthetic pairs (without the fill's overwriting)
     assert rows["oracle radius=0 no fill"]["geometric_mean"] < rows["steps=0 no fill"]["geometric_mean"]
     assert np.isfinite([v["geometric_mean"] for v in rows.values()]).all()
+
+
+def test_ship_fine_run_copies_a_runs_checkpoint_logs_and_curves_and_refuses_a_run_without_a_best(tmp_path):
+    """scripts/ship_fine_run.sh (what train_fine.sh and train_fine_ablations.sh ship with)."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "log.csv").write_text("iteration,loss,val_geo,val_geo_steps0,seconds\n0,,3.5,3.5,\n250,2.0,3.4,3.5,80\n")
+    for name, text in (("config.json", "{}"), ("best.json", '{"iteration": 250}'), ("best.pt", "weights"),
+                       ("resume.pt", "state")):
+        (run / name).write_text(text)
+    script = ('source scripts/ship_fine_run.sh && ship_fine_run "$1" "$2/w.pt" "$2/logs" "a title" resume.pt '
+              '&& ship_fine_run "$1/missing" "$2/w2.pt" "$2/logs2" title')
+    proc = subprocess.run(["bash", "-c", script, "_", str(run), str(tmp_path)], capture_output=True, text=True,
+                          timeout=120, cwd=ROOT, env={"PATH": "/usr/bin:/bin", "PY": sys.executable})
+    assert proc.returncode == 1 and "missing/best.pt yet" in proc.stderr
+    assert (tmp_path / "w.pt").read_text() == "weights" and not (tmp_path / "w2.pt").exists()
+    assert sorted(p.name for p in (tmp_path / "logs").iterdir()) == [
+        "best.json", "config.json", "curves.png", "log.csv", "resume.pt"]
