@@ -20,8 +20,8 @@ from .model.disparity import parabola_subpixel, winner_takes_all
 from .model.fine_lrcr import FineView
 from .model.full_res_step import full_res_subpixel
 from .model.precision import dtype_name, resolve_precision
-from .model.postprocess import (PostProcessConfig, filter_disparity, left_right_fill, refill, upsample_disparity,
-                               upsample_map)
+from .model.postprocess import (PostProcessConfig, error_refill, filter_disparity, left_right_fill,
+                               upsample_disparity, upsample_map)
 from .model.stereo_model import PairFeatures, StereoModel, load_stereo_model
 from .presets import Preset, resolve_model
 
@@ -311,10 +311,9 @@ class StereoPipeline:
         """One step's (disp_l, disp_r, att_l, att_r) with the pixels whose error map exceeds ``error_refill``
         refilled by the preset's ``lr_fill`` (the right view only when ``right_view``, by its own fill)."""
         d_l, d_r, a_l, a_r = step
-        tau = self.postprocess.error_refill
-        d_l = refill(d_l, a_l > tau, "left", guides[0], self.postprocess)
+        d_l = error_refill(d_l, a_l, "left", guides[0], self.postprocess)
         if right_view:
-            d_r = refill(d_r, a_r > tau, "right", guides[1], self._right_fill_config())
+            d_r = error_refill(d_r, a_r, "right", guides[1], self._right_fill_config())
         return d_l, d_r, a_l, a_r
 
     def fine_views(self, vol_l: Tensor, vol_r: Tensor, start: tuple[Tensor, ...],

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from lrcr_ros.model.disparity import winner_takes_all
-from lrcr_ros.model.postprocess import (PostProcessConfig, fill_holes_from_left, filter_disparity,
+from lrcr_ros.model.postprocess import (PostProcessConfig, error_refill, fill_holes_from_left, filter_disparity,
                                        joint_bilateral_filter, left_right_fill, refill, weighted_median_fill)
 from lrcr_ros.model.sgm import SGMConfig, _aggregate_rows, sgm_aggregate
 from lrcr_ros.model.stereo_model import StereoModel
@@ -99,6 +99,11 @@ def test_refill_replaces_exactly_the_flagged_pixels_from_the_background_side():
     assert refill(disp, flagged, "left").flatten().tolist() == [4.0, 6.0, 6.0, 6.0, 5.0]
     assert refill(disp, flagged, "right").flatten().tolist() == [4.0, 6.0, 5.0, 5.0, 5.0]
     assert refill(disp, torch.zeros_like(flagged), "left") is disp  # nothing flagged: the input itself
+    error_map = flagged.float() * 0.8  # error_refill: the pixels whose map exceeds the setting
+    assert error_refill(disp, error_map, "left", None, PostProcessConfig(error_refill=0.5)).equal(
+        refill(disp, flagged, "left"))
+    assert error_refill(disp, error_map, "left", None, PostProcessConfig(error_refill=0.9)) is disp
+    assert error_refill(disp, error_map, "left", None, PostProcessConfig()) is disp  # 0: off
 
 
 def test_weighted_median_by_hand():

@@ -215,6 +215,15 @@ def left_right_fill(disp: Tensor, induced: Tensor, threshold: float, view: str, 
     return refill(disp, bad_t, view, guide, cfg)
 
 
+def error_refill(disp: Tensor, error_map: Tensor, view: str, guide: np.ndarray | None,
+                 cfg: PostProcessConfig) -> Tensor:
+    """``cfg.error_refill``: :func:`refill` of ``disp`` where the same-shape ``error_map`` exceeds it (``disp``
+    itself when it is 0)."""
+    if cfg.error_refill <= 0:
+        return disp
+    return refill(disp, error_map > cfg.error_refill, view, guide, cfg)
+
+
 def refill(disp: Tensor, bad_t: Tensor, view: str, guide: np.ndarray | None = None,
            cfg: PostProcessConfig | None = None) -> Tensor:
     """Refill (1, 1, h, w) ``disp`` where the boolean ``bad_t`` of the same shape is set, from the background

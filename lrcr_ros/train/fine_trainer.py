@@ -34,7 +34,7 @@ from ..data.sample import StereoSample
 from ..errors import InputError
 from ..eval.pairs import geometric_mean, headline_error
 from ..model.fine_lrcr import FineLRCR, FineLRCRConfig, FineView
-from ..model.postprocess import PostProcessConfig, refill
+from ..model.postprocess import PostProcessConfig, error_refill
 from ..model.stereo_model import StereoModel, load_stereo_model
 from ..presets import Preset, resolve_model
 from .config import TrainConfig, synthetic_config
@@ -168,9 +168,7 @@ def validation_score(model: FineLRCR, pairs: list[RefinementPair], steps: int,
     for p in pairs:
         if steps:
             last = model(p.left, p.right, steps)[-1]
-            disp = last[0]
-            if fill is not None and fill.error_refill > 0:
-                disp = refill(disp, last[2] > fill.error_refill, "left", p.left.image[0, 0].numpy(), fill)
+            disp = last[0] if fill is None else error_refill(last[0], last[2], "left", p.left.image[0, 0].numpy(), fill)
         else:
             disp = p.left.disparity
         by_domain.setdefault(p.domain, []).append(p.headline(disp))
