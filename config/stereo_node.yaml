@@ -9,7 +9,7 @@
     device: cpu                 # cpu, cuda or cuda:N
     max_disparity: 0            # 16..256 input px; 0: the model's range (default, fast and WTA presets take any range)
     threads: 0                  # torch CPU threads; 0: torch's default
-    precision: auto             # cost network features: auto (bfloat16 on AVX-512 BF16 CPUs / bf16 GPUs), float32, bfloat16
+    precision: auto             # cost network features: auto (bfloat16 on AVX-512 BF16 CPUs / bf16 GPUs), float32, bfloat16, int8 (CPU)
     input_scale: 1.0            # 0.1..1: downscale the inputs before inference (outputs stay at input size)
     warm_up_size: "640x480"     # WxH run once before subscribing: your camera's, so the first frame is not slower
 

@@ -23,6 +23,7 @@ from .model.precision import dtype_name, resolve_precision
 from .model.postprocess import (PostProcessConfig, error_refill, filter_disparity, left_right_fill,
                                upsample_disparity, upsample_map)
 from .model.stereo_model import PairFeatures, StereoModel, load_stereo_model
+from .model.tower_inference import is_plain_tower
 from .presets import Preset, resolve_model
 
 SUPPORTED_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
@@ -197,9 +198,16 @@ class StereoPipeline:
         return dtype_name(self.model.feature_dtype)
 
     def set_precision(self, precision: str) -> None:
-        """``auto`` (bfloat16 where this device runs it natively: AVX-512 BF16 CPUs, bf16 GPUs), ``float32`` or
-        ``bfloat16`` for the cost network's features and the volume's products (lrcr_ros/model/precision.py)."""
-        self.model.feature_dtype = resolve_precision(precision, self.device)
+        """``auto`` (bfloat16 where this device runs it natively: AVX-512 BF16 CPUs, bf16 GPUs; else int8 on
+        AVX2 / AVX-512 CPUs for an MC-CNN tower; else float32), ``float32``, ``bfloat16`` for the cost network's
+        features and the volume's products (lrcr_ros/model/precision.py), or ``int8`` (CPU, MC-CNN towers: an
+        int8 tower with float32 features, lrcr_ros/model/tower_inference.py)."""
+        plain = is_plain_tower(self.model.cost_net.features_net)
+        dtype = resolve_precision(precision, self.device, int8_ok=plain)
+        if dtype == torch.qint8 and not plain:
+            raise InputError(f"precision int8 runs the MC-CNN feature towers only; {self.name!r} has a "
+                             f"{self.model.cost_net.spec.kind} tower: use auto, float32 or bfloat16")
+        self.model.feature_dtype = dtype
 
     def set_steps(self, steps: int) -> None:
         """Recurrent steps per pair; 0 skips the refinement (the LRCR's input volume read out instead). With a

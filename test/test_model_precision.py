@@ -16,15 +16,21 @@ def test_resolve_precision_names_and_auto(monkeypatch):
     assert resolve_precision("float32", "cpu") == torch.float32
     assert resolve_precision("bfloat16", "cpu") == torch.bfloat16
     monkeypatch.setattr(precision, "bfloat16_is_fast", lambda device: False)
+    monkeypatch.setattr(precision, "int8_is_fast", lambda device: False)
     assert resolve_precision("auto", "cpu") == torch.float32
+    monkeypatch.setattr(precision, "int8_is_fast", lambda device: True)
+    assert resolve_precision("auto", "cpu") == torch.qint8
+    assert resolve_precision("auto", "cpu", int8_ok=False) == torch.float32  # a tower that int8 cannot run
     monkeypatch.setattr(precision, "bfloat16_is_fast", lambda device: True)
-    assert resolve_precision("auto", "cpu") == torch.bfloat16
-    with pytest.raises(InputError, match="precision must be one of auto, float32, bfloat16"):
+    assert resolve_precision("auto", "cpu") == torch.bfloat16  # native bfloat16 first
+    with pytest.raises(InputError, match="precision must be one of auto, float32, bfloat16, int8"):
         resolve_precision("fp16", "cpu")
 
 
-def test_bfloat16_is_fast_answers_for_this_cpu():
+def test_bfloat16_and_int8_probes_answer_for_this_cpu():
     assert isinstance(precision.bfloat16_is_fast("cpu"), bool)
+    assert isinstance(precision.int8_is_fast("cpu"), bool)
+    assert not precision.int8_is_fast("cuda")
 
 
 def test_bfloat16_features_match_float32_and_are_channels_last():

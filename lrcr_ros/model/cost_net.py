@@ -25,6 +25,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from .precision import LowPrecisionCopy, bfloat16_bits
+from .tower_inference import FastFloatTower, is_plain_tower
 
 try:
     import numba
@@ -175,11 +176,15 @@ class MatchingCostNet(nn.Module):
         """(B, 1, H, W) standardised gray image -> (B, C, H, W) features, one per pixel.
 
         ``dtype`` bfloat16 runs a bfloat16 channels-last copy of the tower (:mod:`.precision`) and returns
-        bfloat16 channels-last features.
+        bfloat16 channels-last features; ``torch.qint8`` an int8 copy (:mod:`.quantized`) that returns float32.
         """
         padded = F.pad(image, [RECEPTIVE_RADIUS] * 4, mode="replicate")
+        if dtype == torch.qint8:
+            feats = self._low_precision.get(self.features_net, dtype, padded.device)(padded)
+            return F.normalize(feats, p=2, dim=1) if self.normalises_features else feats
         if dtype == torch.float32:
-            feats = self.features_net(padded)
+            inference = not torch.is_grad_enabled() and is_plain_tower(self.features_net)
+            feats = (FastFloatTower(self.features_net) if inference else self.features_net)(padded)
             return F.normalize(feats, p=2, dim=1) if self.normalises_features else feats
         tower = self._low_precision.get(self.features_net, dtype, padded.device)
         feats = tower(padded.to(dtype).contiguous(memory_format=torch.channels_last))

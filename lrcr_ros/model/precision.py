@@ -21,13 +21,14 @@ if TYPE_CHECKING:  # torch is imported where it is used, so the CLI can name PRE
     import torch
     from torch import nn
 
-PRECISIONS = ("auto", "float32", "bfloat16")
+PRECISIONS = ("auto", "float32", "bfloat16", "int8")
 PRECISION_HELP = ("number format of the cost network's features: auto (bfloat16 where the device runs it natively: "
-                  "CPUs with AVX-512 BF16, bf16 GPUs; else float32), float32 or bfloat16")
+                  "CPUs with AVX-512 BF16, bf16 GPUs; else int8 on AVX2 / AVX-512 CPUs for the MC-CNN towers; else "
+                  "float32), float32, bfloat16 or int8 (CPU, MC-CNN towers)")
 
 
 def add_precision_argument(parser: argparse.ArgumentParser) -> None:
-    """``--precision auto|float32|bfloat16`` (default auto), as predict, evaluate and benchmark take it."""
+    """``--precision auto|float32|bfloat16|int8`` (default auto), as predict, evaluate and benchmark take it."""
     parser.add_argument("--precision", default="auto", choices=PRECISIONS, help=PRECISION_HELP)
 
 
@@ -46,15 +47,44 @@ def bfloat16_is_fast(device: torch.device | str) -> bool:
         return False
 
 
-def resolve_precision(precision: str, device: torch.device | str) -> torch.dtype:
-    """``auto`` | ``float32`` | ``bfloat16`` -> the features' dtype on ``device`` (auto: bfloat16 where it is
-    fast, see :func:`bfloat16_is_fast`)."""
+def int8_is_fast(device: torch.device | str) -> bool:
+    """Whether the int8 tower (:mod:`.tower_inference`) is the fast choice on ``device``: a CPU whose torch runs
+    AVX2 or AVX-512 kernels and has the x86 quantized engine (about 1.4 times faster than float32 here, see
+    docs/research.md, 2026-12-22)."""
+    import torch
+
+    from .tower_inference import int8_supported
+
+    if torch.device(device).type != "cpu" or not int8_supported():
+        return False
+    try:
+        return torch.backends.cpu.get_cpu_capability() in ("AVX2", "AVX512")
+    except AttributeError:  # a torch build without the probe
+        return False
+
+
+def resolve_precision(precision: str, device: torch.device | str, int8_ok: bool = True) -> torch.dtype:
+    """``auto`` | ``float32`` | ``bfloat16`` | ``int8`` -> the tower's dtype on ``device``.
+
+    ``auto``: bfloat16 where it is native (:func:`bfloat16_is_fast`), else int8 where that is fast and the
+    model's tower can run it (``int8_ok``; :func:`int8_is_fast`), else float32. ``int8`` gives ``torch.qint8``:
+    an int8 tower with float32 features (:mod:`.tower_inference`), CPU only."""
     import torch
 
     if precision not in PRECISIONS:
         raise InputError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     if precision == "auto":
-        return torch.bfloat16 if bfloat16_is_fast(device) else torch.float32
+        if bfloat16_is_fast(device):
+            return torch.bfloat16
+        return torch.qint8 if int8_ok and int8_is_fast(device) else torch.float32
+    if precision == "int8":
+        from .tower_inference import int8_supported
+
+        if torch.device(device).type != "cpu":
+            raise InputError("precision int8 runs on the CPU only; use auto, float32 or bfloat16 on a GPU")
+        if not int8_supported():
+            raise InputError("precision int8 needs torch's x86 quantized engine, which this torch build lacks")
+        return torch.qint8
     return torch.bfloat16 if precision == "bfloat16" else torch.float32
 
 
@@ -68,8 +98,9 @@ def bfloat16_bits(tensor: torch.Tensor) -> np.ndarray:
 
 
 def dtype_name(dtype: torch.dtype) -> str:
-    """torch.float32 -> 'float32' (the names :data:`PRECISIONS` uses)."""
-    return str(dtype).removeprefix("torch.")
+    """torch.float32 -> 'float32', torch.qint8 -> 'int8' (the names :data:`PRECISIONS` uses)."""
+    name = str(dtype).removeprefix("torch.")
+    return "int8" if name == "qint8" else name
 
 
 class LowPrecisionCopy:
@@ -86,6 +117,12 @@ class LowPrecisionCopy:
         if self._module is None or key != self._key:
             import torch
 
+            if dtype == torch.qint8:
+                from .tower_inference import quantize_tower
+
+                self._module = quantize_tower(source)
+                self._key = key
+                return self._module
             module = copy.deepcopy(source).to(device=device, dtype=dtype, memory_format=torch.channels_last)
             for m in module.modules():  # inference only: no activation is kept for a backward pass
                 if isinstance(m, torch.nn.ReLU):
