@@ -7,6 +7,10 @@ oneDNN runs those convolutions natively: about 8 times faster than in float32 wi
 Rapids and later), about 3.5 times on AVX-512 BF16 alone (AMD Zen 4 EPYC, measured in docs/research.md); elsewhere
 bfloat16 is emulated and slower, so ``auto`` picks it only where it is native. The LRCR stays float32: its small
 convolutions gain nothing from bfloat16 on a CPU (measured in docs/research.md).
+
+``int8`` runs the tower's last four convolutions in int8 and returns float32 features (:mod:`.tower_inference`);
+``auto`` picks it on AVX2 / AVX-512 CPUs without native bfloat16, for the MC-CNN towers (about 1.3 times
+faster than float32 there at +0.3 % realdev error, docs/research.md, 2026-12-22).
 """
 from __future__ import annotations
 
