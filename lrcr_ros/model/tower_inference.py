@@ -54,25 +54,46 @@ def _first_stage_end(body: nn.Sequential) -> int:
     return 2 if len(body) > 1 and isinstance(body[1], nn.ReLU) else 1
 
 
-class _Int8Tower(nn.Module):
-    """First convolution float32 (:func:`single_channel_conv`), then quantize, the quantized layers, dequantize."""
+class _FirstConvAsProduct(nn.Module):
+    """A tower's body split as its first convolution (run by :func:`single_channel_conv`, then its ReLU if it
+    has one) and the rest."""
 
     def __init__(self, body: nn.Sequential) -> None:
         super().__init__()
-        from torch.ao.quantization import DeQuantStub, QuantStub
-
         cut = _first_stage_end(body)
         self.first = body[0]
         self.first_relu = cut == 2
-        self.quant = QuantStub()
         self.rest = body[cut:]
+
+    def first_stage(self, x: Tensor) -> Tensor:
+        y = single_channel_conv(x, self.first)
+        return F.relu_(y) if self.first_relu else y
+
+
+class FastFloatTower(_FirstConvAsProduct):
+    """A float32 inference view of an MC-CNN ``tower`` (shares its parameters): the first convolution as
+    :func:`single_channel_conv`, the others on channels-last tensors. Equal to the tower to float32 rounding,
+    about 1.5 times faster on a CPU (docs/research.md, 2026-12-22)."""
+
+    def __init__(self, tower: nn.Module) -> None:
+        super().__init__(tower.conv_blocks)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.rest(self.first_stage(x))
+
+
+class _Int8Tower(_FirstConvAsProduct):
+    """The first stage float32, then quantize, the quantized layers, dequantize."""
+
+    def __init__(self, body: nn.Sequential) -> None:
+        super().__init__(body)
+        from torch.ao.quantization import DeQuantStub, QuantStub
+
+        self.quant = QuantStub()
         self.dequant = DeQuantStub()
 
     def forward(self, x: Tensor) -> Tensor:
-        y = single_channel_conv(x, self.first)
-        if self.first_relu:
-            y = F.relu_(y)
-        return self.dequant(self.rest(self.quant(y)))
+        return self.dequant(self.rest(self.quant(self.first_stage(x))))
 
 
 def int8_supported() -> bool:
@@ -125,21 +146,3 @@ def quantize_tower(tower: nn.Module, images: list[Tensor] | None = None) -> nn.M
                 model(image)
         convert(model, inplace=True)
     return model
-
-
-class FastFloatTower(nn.Module):
-    """A float32 inference view of an MC-CNN ``tower`` (shares its parameters): the first convolution as
-    :func:`single_channel_conv`, the others on channels-last tensors. Equal to the tower to float32 rounding,
-    about 1.5 times faster on a CPU (docs/research.md, 2026-12-22)."""
-
-    def __init__(self, tower: nn.Module) -> None:
-        super().__init__()
-        body = tower.conv_blocks
-        cut = _first_stage_end(body)
-        self.first = body[0]
-        self.first_relu = cut == 2
-        self.rest = body[cut:]
-
-    def forward(self, x: Tensor) -> Tensor:
-        y = single_channel_conv(x, self.first)
-        return self.rest(F.relu(y) if self.first_relu else y)
