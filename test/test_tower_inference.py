@@ -93,6 +93,17 @@ def test_int8_features_follow_the_float32_features():
 
 
 @needs_int8
+def test_the_calibrated_copy_is_kept_per_set_of_weights():
+    torch.manual_seed(4)
+    a, b = MCCNNFeatures(8).eval(), MCCNNFeatures(8).eval()
+    same_as_a = MCCNNFeatures(8).eval()
+    same_as_a.load_state_dict(a.state_dict())
+    assert quantize_tower(a) is quantize_tower(same_as_a)  # equal weights: calibrated once
+    assert quantize_tower(a) is not quantize_tower(b)
+    assert quantize_tower(a, calibration_images(1)) is not quantize_tower(a)  # explicit images: a new copy
+
+
+@needs_int8
 def test_int8_is_refused_for_a_highway_tower_with_one_clear_message(monkeypatch):
     from lrcr_ros.pipeline import StereoPipeline
     from lrcr_ros.presets import Preset

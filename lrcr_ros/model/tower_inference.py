@@ -16,6 +16,7 @@ PyTorch marks its quantized tensors as deprecated (2.13): this path is tied to t
 from __future__ import annotations
 
 import copy
+import hashlib
 import warnings
 
 import numpy as np
@@ -117,9 +118,29 @@ def calibration_images(count: int = 6, height: int = 120, width: int = 200) -> l
     return images
 
 
+_CALIBRATED: dict[str, nn.Module] = {}  # weights fingerprint -> int8 copy calibrated on calibration_images()
+
+
+def weights_fingerprint(module: nn.Module) -> str:
+    """SHA-1 of a module's parameter names, shapes and values: equal for equal weights, whichever object holds them."""
+    digest = hashlib.sha1()
+    for name, p in module.named_parameters():
+        digest.update(f"{name}:{tuple(p.shape)}".encode())
+        digest.update(p.detach().cpu().float().contiguous().numpy().tobytes())
+    return digest.hexdigest()
+
+
 def quantize_tower(tower: nn.Module, images: list[Tensor] | None = None) -> nn.Module:
     """An int8 inference copy of an MC-CNN ``tower`` (see the module doc), calibrated on ``images`` (padded
-    (1, 1, H, W) standardised gray; default :func:`calibration_images`). CPU only."""
+    (1, 1, H, W) standardised gray; default :func:`calibration_images`). CPU only.
+
+    The calibration takes 1.5-2 s on two cores; with the default images its result is kept per process for
+    each set of weights, so pipelines built again for other ranges (``evaluate``, the bag tools) reuse it."""
+    if images is None:
+        key = weights_fingerprint(tower)
+        if key not in _CALIBRATED:
+            _CALIBRATED[key] = quantize_tower(tower, calibration_images())
+        return _CALIBRATED[key]
     from torch.ao.quantization import (QConfig, HistogramObserver, convert, default_per_channel_weight_observer,
                                        fuse_modules, prepare)
 
@@ -142,7 +163,7 @@ def quantize_tower(tower: nn.Module, images: list[Tensor] | None = None) -> nn.M
         warnings.simplefilter("ignore")
         prepare(model, inplace=True)
         with torch.no_grad():
-            for image in images if images is not None else calibration_images():
+            for image in images:
                 model(image)
         convert(model, inplace=True)
     return model
