@@ -176,7 +176,7 @@ class MatchingCostNet(nn.Module):
         """(B, 1, H, W) standardised gray image -> (B, C, H, W) features, one per pixel.
 
         ``dtype`` bfloat16 runs a bfloat16 channels-last copy of the tower (:mod:`.precision`) and returns
-        bfloat16 channels-last features; ``torch.qint8`` an int8 copy (:mod:`.quantized`) that returns float32.
+        bfloat16 channels-last features; ``torch.qint8`` an int8 copy (:mod:`.tower_inference`) that returns float32.
         """
         padded = F.pad(image, [RECEPTIVE_RADIUS] * 4, mode="replicate")
         if dtype == torch.qint8:

@@ -9,8 +9,9 @@ bfloat16 is emulated and slower, so ``auto`` picks it only where it is native. T
 convolutions gain nothing from bfloat16 on a CPU (measured in docs/research.md).
 
 ``int8`` runs the tower's last four convolutions in int8 and returns float32 features (:mod:`.tower_inference`);
-``auto`` picks it on AVX2 / AVX-512 CPUs without native bfloat16, for the MC-CNN towers (about 1.3 times
-faster than float32 there at +0.3 % realdev error, docs/research.md, 2026-12-22).
+``auto`` picks it on AVX2 / AVX-512 CPUs without native bfloat16, for the MC-CNN towers (on an AVX2 AMD EPYC
+`default` 1.3 and `fast` 1.5 times faster per pair than float32, at +0.3 / +0.4 % realdev error:
+docs/research.md, 2026-12-22).
 """
 from __future__ import annotations
 
@@ -53,8 +54,7 @@ def bfloat16_is_fast(device: torch.device | str) -> bool:
 
 def int8_is_fast(device: torch.device | str) -> bool:
     """Whether the int8 tower (:mod:`.tower_inference`) is the fast choice on ``device``: a CPU whose torch runs
-    AVX2 or AVX-512 kernels and has the x86 quantized engine (about 1.4 times faster than float32 here, see
-    docs/research.md, 2026-12-22)."""
+    AVX2 or AVX-512 kernels and has the x86 quantized engine (see the module doc)."""
     import torch
 
     from .tower_inference import int8_supported
@@ -108,9 +108,10 @@ def dtype_name(dtype: torch.dtype) -> str:
 
 
 class LowPrecisionCopy:
-    """A channels-last inference copy of a module in another dtype (its ReLUs in place), rebuilt when the source's parameters change (an
-    optimiser step, a loaded state dict) or the device does. Kept outside the module tree on purpose: it is a
-    cache, not part of the model's state dict."""
+    """A channels-last inference copy of a module in another dtype (its ReLUs in place), or for ``torch.qint8``
+    the int8 copy of an MC-CNN tower (:func:`~.tower_inference.quantize_tower`); rebuilt when the source's
+    parameters change (an optimiser step, a loaded state dict) or the device does. Kept outside the module tree
+    on purpose: it is a cache, not part of the model's state dict."""
 
     def __init__(self) -> None:
         self._key: tuple | None = None
@@ -121,16 +122,15 @@ class LowPrecisionCopy:
         if self._module is None or key != self._key:
             import torch
 
-            if dtype == torch.qint8:
+            if dtype == torch.qint8:  # CPU only (resolve_precision refuses int8 elsewhere)
                 from .tower_inference import quantize_tower
 
                 self._module = quantize_tower(source)
-                self._key = key
-                return self._module
-            module = copy.deepcopy(source).to(device=device, dtype=dtype, memory_format=torch.channels_last)
-            for m in module.modules():  # inference only: no activation is kept for a backward pass
-                if isinstance(m, torch.nn.ReLU):
-                    m.inplace = True
-            self._module = module.eval()
+            else:
+                module = copy.deepcopy(source).to(device=device, dtype=dtype, memory_format=torch.channels_last)
+                for m in module.modules():  # inference only: no activation is kept for a backward pass
+                    if isinstance(m, torch.nn.ReLU):
+                        m.inplace = True
+                self._module = module.eval()
             self._key = key
         return self._module
