@@ -379,14 +379,12 @@ def machine_info(threads: int, precision: str = "auto", device: str = "cpu") -> 
                 mem_gb = round(int(line.split()[1]) / 2 ** 20, 1)
     except OSError:
         pass
-    resolved = dtype_name(resolve_precision(precision, device))
     return {"cpu": cpu, "cores": os.cpu_count(), "cores_usable": len(os.sched_getaffinity(0)),
             "memory_gb": mem_gb, "threads": threads, "torch": torch.__version__, "opencv": cv2.__version__,
             "numpy": np.__version__, "python": platform.python_version(), "platform": platform.platform(),
             "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
             "bfloat16_native": bfloat16_is_fast(device),
-            "precision": f"{precision} -> {resolved}" + (" (MC-CNN towers; others float32)"
-                                                         if precision == "auto" and resolved == "int8" else ""),
+            "precision": f"{precision} -> {dtype_name(resolve_precision(precision, device))}",
             "load_average_start": [round(v, 2) for v in os.getloadavg()]}
 
 
