@@ -148,3 +148,31 @@ def test_pipeline_in_int8_gives_the_float32_disparity():
     inside = np.s_[:, 24:-8]
     assert (np.abs(out["float32"][inside] - out["int8"][inside]) <= 0.5).mean() > 0.97
     assert np.median(out["int8"][inside]) == pytest.approx(6.0, abs=0.5)
+
+
+@needs_int8
+def test_the_shipped_ranges_are_what_the_calibration_gives_and_skip_it(monkeypatch):
+    """lrcr_ros/weights/int8_calibration.json (scripts/int8_calibration.py) holds the default calibration of
+    the pretrained MC-CNN tower; with it, the int8 copy is built without calibrating, and computes the same."""
+    from lrcr_ros.model import tower_inference
+    from lrcr_ros.model.cost_net import load_pretrained_mccnn
+
+    tower = load_pretrained_mccnn("mccnn_fast").features_net.eval()
+    key = tower_inference.weights_fingerprint(tower)
+    shipped = tower_inference.shipped_calibrations()[key]
+    assert "default" in shipped["presets"] and "fast" in shipped["presets"]
+    fresh = tower_inference.activation_ranges(quantize_tower(tower, calibration_images()))
+    for (s_scale, s_zp), (f_scale, f_zp) in zip([shipped["input"], *shipped["layers"]],
+                                               [fresh["input"], *fresh["layers"]]):
+        assert s_scale == pytest.approx(f_scale, rel=1e-4) and abs(s_zp - f_zp) <= 1
+
+    asked: list[tuple] = []
+    real = tower_inference.calibration_images
+    monkeypatch.setattr(tower_inference, "calibration_images", lambda *a: asked.append(a) or real(*a))
+    monkeypatch.setattr(tower_inference, "_CALIBRATED", {})
+    from_file = quantize_tower(tower)
+    assert asked == [(1, 16, 16)]  # only the observers' priming image: no calibration
+    assert tower_inference.activation_ranges(from_file) == {k: shipped[k] for k in ("input", "layers")}
+    x = F.pad(_textured(48, 80, seed=7), [5] * 4, mode="replicate")
+    with torch.no_grad():
+        torch.testing.assert_close(from_file(x), quantize_tower(tower, calibration_images())(x), atol=0.02, rtol=0)

@@ -16,8 +16,11 @@ PyTorch marks its quantized tensors as deprecated (2.13): this path is tied to t
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
+import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -118,7 +121,8 @@ def calibration_images(count: int = 6, height: int = 120, width: int = 200) -> l
     return images
 
 
-_CALIBRATED: dict[str, nn.Module] = {}  # weights fingerprint -> int8 copy calibrated on calibration_images()
+CALIBRATION_FILE = Path(__file__).resolve().parent.parent / "weights" / "int8_calibration.json"
+_CALIBRATED: dict[str, nn.Module] = {}  # weights fingerprint -> int8 copy with the default calibration
 
 
 def weights_fingerprint(module: nn.Module) -> str:
@@ -130,16 +134,50 @@ def weights_fingerprint(module: nn.Module) -> str:
     return digest.hexdigest()
 
 
+@functools.lru_cache(maxsize=1)
+def shipped_calibrations() -> dict[str, dict]:
+    """``lrcr_ros/weights/int8_calibration.json``'s ranges by weights fingerprint (empty if the file is absent):
+    what :func:`calibration_images` gives the shipped presets' towers, written by
+    ``scripts/int8_calibration.py`` so that they need no calibration at start-up."""
+    if not CALIBRATION_FILE.is_file():
+        return {}
+    return dict(json.loads(CALIBRATION_FILE.read_text()).get("towers", {}))
+
+
+def activation_ranges(model: nn.Module) -> dict[str, list]:
+    """A converted int8 copy's activation quantization: ``{"input": [scale, zero_point], "layers": [[scale,
+    zero_point], ...]}`` (the quantized input of the second convolution, then each int8 layer's output)."""
+    layers = [[float(m.scale), int(m.zero_point)] for m in model.rest if hasattr(m, "zero_point")]
+    return {"input": [float(model.quant.scale), int(model.quant.zero_point)], "layers": layers}
+
+
+def _set_activation_ranges(model: nn.Module, ranges: dict[str, list]) -> None:
+    convs = [m for m in model.rest if hasattr(m, "zero_point")]
+    if len(convs) != len(ranges["layers"]):
+        raise ValueError(f"{len(ranges['layers'])} layer ranges for {len(convs)} int8 layers")
+    model.quant.scale.fill_(float(ranges["input"][0]))
+    model.quant.zero_point.fill_(int(ranges["input"][1]))
+    for m, (scale, zero_point) in zip(convs, ranges["layers"]):
+        m.scale, m.zero_point = float(scale), int(zero_point)
+
+
 def quantize_tower(tower: nn.Module, images: list[Tensor] | None = None) -> nn.Module:
     """An int8 inference copy of an MC-CNN ``tower`` (see the module doc), calibrated on ``images`` (padded
-    (1, 1, H, W) standardised gray; default :func:`calibration_images`). CPU only.
+    (1, 1, H, W) standardised gray). CPU only.
 
-    The calibration takes 1.5-2 s on two cores; with the default images its result is kept per process for
-    each set of weights, so pipelines built again for other ranges (``evaluate``, the bag tools) reuse it."""
+    Without ``images``: the default calibration (:func:`calibration_images`), kept per process for each set of
+    weights (``evaluate`` and the bag tools build a pipeline per range). Its ranges come from
+    :func:`shipped_calibrations` for the shipped towers; others are calibrated here, 1.5-2 s on two cores."""
     if images is None:
         key = weights_fingerprint(tower)
         if key not in _CALIBRATED:
-            _CALIBRATED[key] = quantize_tower(tower, calibration_images())
+            shipped = shipped_calibrations().get(key)
+            if shipped is None:
+                _CALIBRATED[key] = quantize_tower(tower, calibration_images())
+            else:  # observers primed on one small image, then the shipped ranges
+                model = quantize_tower(tower, calibration_images(1, 16, 16))
+                _set_activation_ranges(model, shipped)
+                _CALIBRATED[key] = model
         return _CALIBRATED[key]
     from torch.ao.quantization import (QConfig, HistogramObserver, convert, default_per_channel_weight_observer,
                                        fuse_modules, prepare)
