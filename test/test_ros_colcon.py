@@ -44,10 +44,12 @@ def test_installed_package_is_imported_and_finds_its_config(workspace, installed
     done = subprocess.run(
         [str(REPO / ".venv" / "bin" / "python"), "-c",
          "import lrcr_ros, lrcr_ros.presets as p; print(lrcr_ros.__file__); print(p.config_dir()); "
-         "print(' '.join(p.preset_names()))"],
+         "print(' '.join(p.preset_names())); "
+         "from lrcr_ros.model.tower_inference import shipped_calibrations; print(len(shipped_calibrations()))"],
         cwd=tmp_path, env=installed_env, capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
-    module_file, config, names = done.stdout.strip().splitlines()
+    module_file, config, names, calibrations = done.stdout.strip().splitlines()
+    assert int(calibrations) >= 1  # lrcr_ros/weights/int8_calibration.json is installed with the weights
     assert module_file.startswith(str(workspace)), module_file  # the installed copy, not the source tree
     assert Path(config) == workspace / "lrcr_ros" / "share" / "lrcr_ros" / "config"
     assert "default" in names.split()
