@@ -4,12 +4,14 @@ bfloat16.
 Both compute the first 3x3 convolution (one input channel) as one matrix product of the shifted image
 (:func:`single_channel_conv`): the convolution kernels are slow for one input channel on a CPU.
 
-int8: the first 3x3 convolution (one input channel, 1 % of the multiply-adds) stays float32: quantizing the
+int8: the first 3x3 convolution (one input channel, under 1 % of the multiply-adds) stays float32: quantizing the
 standardised image to 8 bits cost accuracy (docs/research.md, 2026-12-22). Its ReLU output is quantized, and
 the other four convolutions (each but the last fused with its ReLU) run as PyTorch's quantized x86 kernels:
 weights int8 per output channel, activations uint8 per tensor, with ranges calibrated once (histogram
 observers) on deterministic procedural images (:func:`calibration_images`: no photograph, no evaluation pair).
 The last layer's output is dequantized, so the features, the volumes and everything after them stay float32.
+The shipped towers' ranges are stored in ``lrcr_ros/weights/int8_calibration.json`` (written by
+``scripts/int8_calibration.py``), so that they are not calibrated at start-up.
 
 PyTorch marks its quantized tensors as deprecated (2.13): this path is tied to the pinned torch.
 """
@@ -50,6 +52,7 @@ def is_plain_tower(tower: nn.Module) -> bool:
     body = getattr(tower, "conv_blocks", None)
     return (isinstance(body, nn.Sequential) and len(body) > 0 and isinstance(body[0], nn.Conv2d)
             and body[0].in_channels == 1 and body[0].stride == (1, 1) and body[0].padding == (0, 0)
+            and body[0].dilation == (1, 1) and body[0].groups == 1
             and all(isinstance(m, (nn.Conv2d, nn.ReLU)) for m in body))
 
 
