@@ -98,22 +98,27 @@ def test_low_precision_copy_follows_the_source_weights():
     assert not any("low_precision" in k for k in MatchingCostNet().state_dict())
 
 
-def test_pipeline_in_bfloat16_gives_the_float32_disparity_up_to_rounding():
+@pytest.mark.parametrize("low", ["bfloat16", "int8"])
+def test_pipeline_in_a_low_precision_gives_the_float32_disparity_up_to_rounding(low):
+    from lrcr_ros.model.tower_inference import int8_supported
     from lrcr_ros.pipeline import StereoPipeline
+
+    if low == "int8" and not int8_supported():
+        pytest.skip("torch build without the x86 quantized engine")
 
     rng = np.random.default_rng(3)
     left = (rng.random((48, 96)) * 255).astype(np.uint8)
     left = np.repeat(np.repeat(left[::2, ::2], 2, 0), 2, 1)
     right = np.roll(left, -6, axis=1)
     out = {}
-    for name in ("float32", "bfloat16"):
+    for name in ("float32", low):
         pipe = StereoPipeline.from_model("mccnn_wta", max_disparity=16, precision=name)
         assert pipe.precision == name
         out[name] = pipe(left, right, right_view=False).disparity
     inside = np.s_[:, 24:-8]
-    agree = np.abs(out["float32"][inside] - out["bfloat16"][inside]) <= 0.5
+    agree = np.abs(out["float32"][inside] - out[low][inside]) <= 0.5
     assert agree.mean() > 0.97
-    assert np.median(out["bfloat16"][inside]) == pytest.approx(6.0, abs=0.5)
+    assert np.median(out[low][inside]) == pytest.approx(6.0, abs=0.5)
     with pytest.raises(InputError, match="precision must be one of"):
         StereoPipeline.from_model("mccnn_wta", precision="half")
 

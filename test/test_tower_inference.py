@@ -133,24 +133,6 @@ def test_int8_names_and_devices():
 
 
 @needs_int8
-def test_pipeline_in_int8_gives_the_float32_disparity():
-    from lrcr_ros.pipeline import StereoPipeline
-
-    rng = np.random.default_rng(3)
-    left = (rng.random((48, 96)) * 255).astype(np.uint8)
-    left = np.repeat(np.repeat(left[::2, ::2], 2, 0), 2, 1)
-    right = np.roll(left, -6, axis=1)
-    out = {}
-    for name in ("float32", "int8"):
-        pipe = StereoPipeline.from_model("mccnn_wta", max_disparity=16, precision=name)
-        assert pipe.precision == name
-        out[name] = pipe(left, right, right_view=False).disparity
-    inside = np.s_[:, 24:-8]
-    assert (np.abs(out["float32"][inside] - out["int8"][inside]) <= 0.5).mean() > 0.97
-    assert np.median(out["int8"][inside]) == pytest.approx(6.0, abs=0.5)
-
-
-@needs_int8
 def test_the_shipped_ranges_are_what_the_calibration_gives_and_skip_it(monkeypatch):
     """lrcr_ros/weights/int8_calibration.json (scripts/int8_calibration.py) holds the default calibration of
     the pretrained MC-CNN tower; with it, the int8 copy is built without calibrating, and computes the same."""

@@ -179,12 +179,14 @@ class MatchingCostNet(nn.Module):
         bfloat16 channels-last features; ``torch.qint8`` an int8 copy (:mod:`.tower_inference`) that returns float32.
         """
         padded = F.pad(image, [RECEPTIVE_RADIUS] * 4, mode="replicate")
-        if dtype == torch.qint8:
-            feats = self._low_precision.get(self.features_net, dtype, padded.device)(padded)
-            return F.normalize(feats, p=2, dim=1) if self.normalises_features else feats
-        if dtype == torch.float32:
-            inference = not torch.is_grad_enabled() and is_plain_tower(self.features_net)
-            feats = (FastFloatTower(self.features_net) if inference else self.features_net)(padded)
+        if dtype in (torch.float32, torch.qint8):  # float32 features either way
+            if dtype == torch.qint8:
+                tower = self._low_precision.get(self.features_net, dtype, padded.device)
+            elif not torch.is_grad_enabled() and is_plain_tower(self.features_net):
+                tower = FastFloatTower(self.features_net)
+            else:  # training: the plain tower and its gradients
+                tower = self.features_net
+            feats = tower(padded)
             return F.normalize(feats, p=2, dim=1) if self.normalises_features else feats
         tower = self._low_precision.get(self.features_net, dtype, padded.device)
         feats = tower(padded.to(dtype).contiguous(memory_format=torch.channels_last))

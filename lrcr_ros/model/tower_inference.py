@@ -113,6 +113,7 @@ def calibration_images(count: int = 6, height: int = 120, width: int = 200) -> l
     stripes, checks, ramps, blobs: :func:`~lrcr_ros.data.textures.procedural_texture`) as the tower sees them:
     gray, zero mean, unit variance, padded by 5 px by replication."""
     from ..data.textures import procedural_texture
+    from .cost_net import RECEPTIVE_RADIUS  # here: cost_net imports this module
 
     rng = np.random.default_rng(CALIBRATION_SEED)
     images = []
@@ -120,7 +121,7 @@ def calibration_images(count: int = 6, height: int = 120, width: int = 200) -> l
         gray = procedural_texture(rng, height, width).mean(axis=2)
         gray = (gray - gray.mean()) / max(float(gray.std()), 1e-6)
         image = torch.from_numpy(np.ascontiguousarray(gray, dtype=np.float32))[None, None]
-        images.append(F.pad(image, [5, 5, 5, 5], mode="replicate"))
+        images.append(F.pad(image, [RECEPTIVE_RADIUS] * 4, mode="replicate"))
     return images
 
 
