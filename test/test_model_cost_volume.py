@@ -13,7 +13,7 @@ from lrcr_ros.model.cost_volume import (
     cost_volumes, cropped_right_volume, decision_cost_volume, dot_cost_volume, dot_cost_volume_naive, INVALID_COST,
     is_channels_last, one_sided_cost_volumes, one_sided_layout, right_volume_from_left, two_sided_frame,
 )
-from lrcr_ros.model.stereo_model import StereoModel
+from lrcr_ros.model.stereo_model import StereoModel, replicate_columns
 from lrcr_ros.presets import Preset
 
 torch.set_num_threads(1)
@@ -249,3 +249,34 @@ def test_padded_model_volumes_equal_matching_on_images_padded_on_both_sides(head
     view_l, view_r = feats.views()
     torch.testing.assert_close(view_l, ref[:1, ..., dnum:-dnum])
     torch.testing.assert_close(view_r, ref[1:, ..., dnum:-dnum])
+
+
+def test_replicate_columns_picks_each_maps_columns_and_repeats_its_borders() -> None:
+    maps = torch.arange(2 * 3 * 2 * 5, dtype=torch.float32).view(2, 3, 2, 5)
+    got = replicate_columns(maps, [-2, 3], 6)
+    cols = [np.clip(np.arange(-2, 4), 0, 4), np.clip(np.arange(3, 9), 0, 4)]  # [0 0 0 1 2 3], [3 4 4 4 4 4]
+    expected = torch.stack([maps[i][..., torch.from_numpy(c)] for i, c in enumerate(cols)])
+    assert got.shape == (2, 3, 2, 6) and is_channels_last(got)
+    torch.testing.assert_close(got, expected, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("dnum, width", [(3, 17), (20, 30)])
+def test_padded_features_equal_the_tower_run_on_the_whole_one_sided_extension(dnum: int, width: int) -> None:
+    """The tower runs on the images extended by its receptive radius only; the rest of the one-sided extension
+    (the left image to the tiled width on its right, the right image by D - 1 on its left) is copied. Equal to
+    running the tower on the whole extension, also for a range shorter than the radius."""
+    preset = Preset.from_dict({"name": "p", "cost_network": {"kind": "mccnn_fast", "channels": 8},
+                               "cost_head": "fast", "max_disparity": dnum, "scale": 1.0, "method": "wta",
+                               "pad_borders": True})
+    model = StereoModel(preset).eval()
+    torch.manual_seed(3)
+    left, right = torch.randn(1, 1, 7, width), torch.randn(1, 1, 7, width)
+    lead = dnum - 1
+    _, tiled = one_sided_layout(width, dnum)
+    with torch.no_grad():
+        maps = model.features(left, right).maps
+        whole = torch.cat([F.pad(left, (0, tiled - width, 0, 0), mode="replicate"),
+                           F.pad(right, (lead, tiled - width - lead, 0, 0), mode="replicate")])
+        ref = model.cost_net.features(whole)
+    assert maps.shape == ref.shape and is_channels_last(maps)
+    torch.testing.assert_close(maps, ref)

@@ -12,7 +12,7 @@ from torch import Tensor, nn
 from ..checkpoint import read_checkpoint
 from ..errors import InputError
 from ..presets import Preset
-from .cost_net import MCCNN_CHANNELS, CostNetSpec, MatchingCostNet, load_pretrained_mccnn
+from .cost_net import MCCNN_CHANNELS, RECEPTIVE_RADIUS, CostNetSpec, MatchingCostNet, load_pretrained_mccnn
 from .cbca import CBCAConfig, cross_aggregate_pair
 from .coarse import CoarseConfig, pool_volume
 from .cost_volume import (INVALID_COST, cost_volumes, one_sided_cost_volumes, one_sided_layout, resolve_head,
@@ -77,6 +77,17 @@ def check_trained_lrcr_settings(preset: Preset, ckpt: dict, path: Path) -> None:
     if diff:
         raise InputError(f"checkpoint {path} was trained with other LRCR settings than preset {preset.name!r} "
                          f"gives it: {'; '.join(diff)}; set them in the preset's lrcr: as the checkpoint has")
+
+
+def replicate_columns(maps: Tensor, first: list[int], width: int) -> Tensor:
+    """Columns ``first[i] .. first[i] + width - 1`` of each (C, H, W) map ``maps[i]``, those outside
+    ``0 .. W - 1`` repeating the nearest border column; one channels-last (N, C, H, width) copy."""
+    n_img, c, h, w = maps.shape
+    starts = torch.tensor(first, device=maps.device)[:, None, None]
+    cols = (starts + torch.arange(width, device=maps.device)).clamp_(0, w - 1)  # (N, 1, width)
+    rows = torch.arange(n_img * h, device=maps.device).view(n_img, h, 1) * w + cols  # into the (N H W, C) rows
+    picked = maps.permute(0, 2, 3, 1).reshape(-1, c).index_select(0, rows.flatten())
+    return picked.view(n_img, h, width, c).permute(0, 3, 1, 2)
 
 
 @dataclass(frozen=True)
@@ -144,15 +155,20 @@ class StereoModel(nn.Module):
         level then lies inside the other view: pixels whose partner falls outside the other image get
         ordinary, uninformative costs instead of a forbidden range, and aggregation carries the disparity of
         their neighbours into them.
+
+        The tower runs on the images extended by only its receptive radius ``r``: every feature column more
+        than ``r`` past a replicated border equals the one ``r`` past it, so the rest of the extension is
+        copied (:func:`replicate_columns`) instead of computed (the same values; about a sixth of the
+        default's tower work at range 128).
         """
         w = left.shape[-1]
         if not self.preset.pad_borders:
             return PairFeatures(self.cost_net.features(torch.cat([left, right], 0), self.feature_dtype), w)
-        lead = self.num_disparities - 1
+        lead, r, b = self.num_disparities - 1, RECEPTIVE_RADIUS, left.shape[0]
         _, width = one_sided_layout(w, self.num_disparities)
-        images = torch.cat([F.pad(left, (0, width - w, 0, 0), mode="replicate"),
-                            F.pad(right, (lead, width - w - lead, 0, 0), mode="replicate")], 0)
-        return PairFeatures(self.cost_net.features(images, self.feature_dtype), w, lead)
+        images = F.pad(torch.cat([left, right], 0), (r, r, 0, 0), mode="replicate")
+        maps = self.cost_net.features(images, self.feature_dtype)  # column j: image column x = j - r
+        return PairFeatures(replicate_columns(maps, [r] * b + [r - lead] * b, width), w, lead)
 
     @property
     def aggregates(self) -> bool:
@@ -165,6 +181,8 @@ class StereoModel(nn.Module):
         vol_l, vol_r = cross_aggregate_pair(vol_l, vol_r, left, right, self.cross_aggregation)
         if not self.aggregation.enabled:
             return vol_l, vol_r
+        if vol_l.device.type == "cpu":  # one view at a time: no stacked copy of both volumes at the peak
+            return sgm_aggregate(vol_l, self.aggregation, left), sgm_aggregate(vol_r, self.aggregation, right)
         b = vol_l.shape[0]
         agg = sgm_aggregate(torch.cat([vol_l, vol_r], 0), self.aggregation, torch.cat([left, right], 0))
         return agg[:b], agg[b:]
