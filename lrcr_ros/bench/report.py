@@ -32,6 +32,7 @@ def machine_line(m: dict[str, Any]) -> str:
             f"threads, torch {m.get('torch')}, OpenCV {m.get('opencv')}, Python {m.get('python')}"
             + (f", GPU {m['cuda']}" if m.get("cuda") else "")
             + (f"; cost-network precision {m['precision']}" if m.get("precision") else "")
+            + (f"; allocator {m['allocator']}" if m.get("allocator") else "")
             + (f"; load average {load[0]:.1f} at the start, {load_end[0]:.1f} at the end" if load and load_end
                else ""))
 
