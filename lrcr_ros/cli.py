@@ -50,7 +50,7 @@ def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
 def run_command(command: str, argv: list[str] | None = None) -> int:
     """Parse ``argv`` for one command and run it; bad input becomes one line on stderr and exit code 2."""
     from .errors import InputError
-    from .runtime import keep_freed_memory
+    from .runtime import configure_allocator
 
     module = _load(command)
     parser = argparse.ArgumentParser(prog=f"lrcr_ros {command}", description=COMMANDS[command][1])
@@ -59,7 +59,7 @@ def run_command(command: str, argv: list[str] | None = None) -> int:
     args = parser.parse_args(own_argv)
     args.ros_args = ros_argv  # `--ros-args ...` blocks (ros2 run / ros2 launch), for rclpy.init
     try:
-        keep_freed_memory()
+        configure_allocator()
         return int(module.run(args) or 0)
     except InputError as exc:
         print(f"lrcr_ros {command}: error: {exc}", file=sys.stderr)

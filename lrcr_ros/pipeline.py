@@ -25,6 +25,7 @@ from .model.postprocess import (PostProcessConfig, error_refill, filter_disparit
 from .model.stereo_model import PairFeatures, StereoModel, load_stereo_model
 from .model.tower_inference import is_plain_tower
 from .presets import Preset, resolve_model
+from .runtime import release_growth
 
 SUPPORTED_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
 
@@ -255,6 +256,12 @@ class StereoPipeline:
 
         ``keep_steps`` also returns every recurrent step's maps, post-processed like the final ones.
         """
+        result = self._predict(left, right, channel_order, keep_steps, right_view, steps)
+        release_growth()  # the frame's buffers are free now: bounds the kept heap (lrcr_ros/runtime.py)
+        return result
+
+    def _predict(self, left: np.ndarray, right: np.ndarray, channel_order: str, keep_steps: bool,
+                 right_view: bool, steps: int | None) -> StereoResult:
         t0 = time.perf_counter()
         tl, tr, guides = self.prepare(left, right, channel_order)
         size = tuple(guides[0].shape)

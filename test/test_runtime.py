@@ -1,4 +1,5 @@
-"""lrcr_ros/runtime.py: freed memory kept for reuse (the CLI's, the node's and the benchmark workers' default)."""
+"""lrcr_ros/runtime.py: freed memory kept for reuse (the CLI's, the node's and the benchmark workers' default),
+and returned when the heap has grown."""
 from __future__ import annotations
 
 import json
@@ -15,8 +16,8 @@ from lrcr_ros.errors import InputError
 _REUSE = """
 import json, resource, sys
 import numpy as np
-from lrcr_ros.runtime import keep_freed_memory
-policy = keep_freed_memory()
+from lrcr_ros.runtime import configure_allocator
+policy = configure_allocator()
 def faults():
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 buf = np.ones(16 * 2 ** 20, np.float32); del buf
@@ -50,6 +51,26 @@ def test_allocator_choice_reads_the_environment_and_names_a_bad_value(monkeypatc
     monkeypatch.setenv(runtime.ALLOCATOR_ENV, "jemalloc")
     with pytest.raises(InputError, match="LRCR_ROS_ALLOCATOR must be one of keep, system, got 'jemalloc'"):
         runtime.allocator_choice()
+
+
+@pytest.mark.skipif(runtime._glibc() is None, reason="malloc_trim needs glibc")
+def test_release_growth_trims_only_past_the_limit_over_the_second_frame(monkeypatch) -> None:
+    calls = []
+
+    class FakeLibc:
+        def malloc_trim(self, pad: int) -> int:
+            calls.append(pad)
+            return 1
+
+    state = runtime._AllocatorState(policy="keep", libc=FakeLibc())
+    monkeypatch.setattr(runtime, "_state", state)
+    resident = iter([900, 1000, 1090, 1101, 1000, 1200])  # after frames 1..6
+    monkeypatch.setattr(runtime, "_resident_bytes", lambda: next(resident))
+    done = [runtime.release_growth() for _ in range(6)]
+    assert done == [False, False, False, True, False, True]  # the limit: 1.1 x 1000 (frame 2)
+    assert calls == [0, 0] and runtime.trims() == 2
+    monkeypatch.setattr(runtime, "_state", runtime._AllocatorState(policy="system"))
+    assert runtime.release_growth() is False  # nothing to do under the system allocator
 
 
 def test_the_cli_reports_a_bad_allocator_value_as_one_line() -> None:

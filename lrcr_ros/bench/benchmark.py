@@ -363,7 +363,7 @@ def machine_info(threads: int, precision: str = "auto", device: str = "cpu") -> 
     import torch
 
     from ..model.precision import bfloat16_is_fast, dtype_name, resolve_precision
-    from ..runtime import keep_freed_memory
+    from ..runtime import configure_allocator
 
     cpu = "unknown"
     try:
@@ -386,7 +386,7 @@ def machine_info(threads: int, precision: str = "auto", device: str = "cpu") -> 
             "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
             "bfloat16_native": bfloat16_is_fast(device),
             "precision": f"{precision} -> {dtype_name(resolve_precision(precision, device))}",
-            "allocator": keep_freed_memory(),
+            "allocator": configure_allocator(),
             "load_average_start": [round(v, 2) for v in os.getloadavg()]}
 
 

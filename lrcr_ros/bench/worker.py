@@ -22,7 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ..runtime import keep_freed_memory
+from ..runtime import configure_allocator
 
 INPUT_SOURCE = "Middlebury 2014 Motorcycle pair (skimage.data.stereo_motorcycle), resized with INTER_AREA"
 
@@ -190,7 +190,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
 def main() -> int:
     """Job on stdin, one JSON line on stdout: the result, or ``{"error": ...}`` with exit code 1."""
     try:
-        keep_freed_memory()  # as the CLI and the node do (lrcr_ros/runtime.py)
+        configure_allocator()  # as the CLI and the node do (lrcr_ros/runtime.py)
         job = json.loads(sys.stdin.read())
         print(json.dumps(run_job(job)))
         return 0

@@ -178,7 +178,7 @@ def two_sided_frame(left: Tensor, right: Tensor, num_disparities: int, width: in
 
 
 def _fused_one_sided_volumes(left: Tensor, right: Tensor, dnum: int, width: int,
-                             max_chunk_elements: int = 24_000_000) -> tuple[Tensor, Tensor]:
+                             max_chunk_elements: int = 2_000_000) -> tuple[Tensor, Tensor]:
     """:func:`one_sided_cost_volumes` as aligned tile products and one compiled pass that writes both volumes.
 
     With tiles of ``T >= D - 1`` columns, the right columns a left tile ``k`` needs (``x - d``) lie in the
@@ -201,10 +201,11 @@ def _fused_one_sided_volumes(left: Tensor, right: Tensor, dnum: int, width: int,
     vol_r = torch.empty((b, h, w, dnum), dtype=torch.float32)
     flat_l, flat_r = vol_l.view(b * h, w, dnum), vol_r.view(b * h, w, dnum)
     rows = max(1, min(b * h, max_chunk_elements // max(1, row_tiles * 2 * t * t)))
+    chunk = torch.empty((2, rows * row_tiles, t, t), dtype=left.dtype)  # one buffer for every chunk
     for r0 in range(0, b * h, rows):
         r1 = min(b * h, r0 + rows)
         g0, g1 = r0 * row_tiles, r1 * row_tiles
-        prod = torch.empty((2, g1 - g0, t, t), dtype=left.dtype)
+        prod = chunk[:, : g1 - g0]
         torch.bmm(lt[g0:g1], rt[g0:g1], out=prod[0])
         g2 = min(g1, n_flat - 1)  # the very last tile has no g + 1 (its second half is never read)
         torch.bmm(lt[g0:g2], rt[g0 + 1:g2 + 1], out=prod[1, : g2 - g0])

@@ -99,9 +99,10 @@ def sgm_aggregate_compiled(cost: Tensor, cfg: SGMConfig, guide: Tensor | None = 
     b, dnum, h, w = cost.shape
     pen_x, pen_y = edge_penalties(guide, cfg, (b, h, w))
     hwd = cost.detach().float().permute(0, 2, 3, 1).contiguous().numpy()  # (B, H, W, D): free if channels-last
-    total = _sgm_kernel()(hwd, np.ascontiguousarray(pen_x.numpy()), np.ascontiguousarray(pen_y.numpy()),
-                          np.float32(cfg.p1))
-    return torch.from_numpy(total).permute(0, 3, 1, 2).to(cost.dtype)  # (B, D, H, W), channels-last memory
+    total = torch.empty(hwd.shape, dtype=torch.float32)  # torch's allocator (lrcr_ros/runtime.py: huge pages)
+    _sgm_kernel()(hwd, np.ascontiguousarray(pen_x.numpy()), np.ascontiguousarray(pen_y.numpy()),
+                  np.float32(cfg.p1), total.numpy())
+    return total.permute(0, 3, 1, 2).to(cost.dtype)  # (B, D, H, W), channels-last memory
 
 
 def _add_path(total, values, mode):  # pragma: no cover - runs compiled
@@ -182,13 +183,12 @@ def _column_band(cost, pen, total, p1, x0, x1):  # pragma: no cover - runs compi
             prev, cur = cur, prev
 
 
-def _four_paths(cost, pen_x, pen_y, p1):  # pragma: no cover - runs compiled
-    """(N, H, W, D) cost, (N, H, W) penalties -> mean over the 4 paths, (N, H, W, D) float32.
+def _four_paths(cost, pen_x, pen_y, p1, total):  # pragma: no cover - runs compiled
+    """(N, H, W, D) cost, (N, H, W) penalties -> ``total``: the mean over the 4 paths, (N, H, W, D) float32.
     ``pen_x[n, y, x]``: P2 of stepping between x - 1 and x; ``pen_y`` likewise between rows. The paths are
     summed in the order left-to-right, right-to-left, top-down, bottom-up, then scaled by 1/4, written into
     the result as they come (no zeroed array, no separate scaling pass: the volume is large)."""
     n_img, h, w, _ = cost.shape
-    total = np.empty(cost.shape, np.float32)
     for job in numba.prange(n_img * h):  # rows
         n, y = job // h, job % h
         _scan_line_compiled(cost[n, y], pen_x[n, y], total[n, y], p1, 0, 1)
@@ -197,7 +197,6 @@ def _four_paths(cost, pen_x, pen_y, p1):  # pragma: no cover - runs compiled
     for job in numba.prange(n_img * n_bands):
         n, k = job // n_bands, job % n_bands
         _column_band_compiled(cost[n], pen_y[n], total[n], p1, k * band, min(w, k * band + band))
-    return total
 
 
 # compiled lazily on the first call; module-level functions (no closures), so numba's on-disk cache is reused by
