@@ -104,7 +104,7 @@ def test_pipeline_in_a_low_precision_gives_the_float32_disparity_up_to_rounding(
     from lrcr_ros.pipeline import StereoPipeline
 
     if low == "int8" and not int8_supported():
-        pytest.skip("torch build without the x86 quantized engine")
+        pytest.skip("torch build without the oneDNN quantized engine")
 
     rng = np.random.default_rng(3)
     left = (rng.random((48, 96)) * 255).astype(np.uint8)

@@ -13,7 +13,7 @@ from lrcr_ros.model.precision import dtype_name, resolve_precision
 from lrcr_ros.model.tower_inference import (FastFloatTower, calibration_images, int8_supported, is_plain_tower,
                                             quantize_tower, single_channel_conv)
 
-needs_int8 = pytest.mark.skipif(not int8_supported(), reason="torch build without the x86 quantized engine")
+needs_int8 = pytest.mark.skipif(not int8_supported(), reason="torch build without the oneDNN quantized engine")
 
 
 def _textured(h: int = 40, w: int = 64, seed: int = 0) -> torch.Tensor:

@@ -54,7 +54,7 @@ def bfloat16_is_fast(device: torch.device | str) -> bool:
 
 def int8_is_fast(device: torch.device | str) -> bool:
     """Whether the int8 tower (:mod:`.tower_inference`) is the fast choice on ``device``: a CPU whose torch runs
-    AVX2 or AVX-512 kernels and has the x86 quantized engine (see the module doc)."""
+    AVX2 or AVX-512 kernels and has the oneDNN quantized engine (see the module doc)."""
     import torch
 
     from .tower_inference import int8_supported
@@ -87,7 +87,7 @@ def resolve_precision(precision: str, device: torch.device | str, int8_ok: bool 
         if torch.device(device).type != "cpu":
             raise InputError("precision int8 runs on the CPU only; use auto, float32 or bfloat16 on a GPU")
         if not int8_supported():
-            raise InputError("precision int8 needs torch's x86 quantized engine, which this torch build lacks")
+            raise InputError("precision int8 needs torch's oneDNN quantized engine, which this torch build lacks")
         return torch.qint8
     return torch.bfloat16 if precision == "bfloat16" else torch.float32
 

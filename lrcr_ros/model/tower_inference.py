@@ -6,7 +6,7 @@ Both compute the first 3x3 convolution (one input channel) as one matrix product
 
 int8: the first 3x3 convolution (one input channel, under 1 % of the multiply-adds) stays float32: quantizing the
 standardised image to 8 bits cost accuracy (docs/research.md, 2026-12-22). Its ReLU output is quantized, and
-the other four convolutions (each but the last fused with its ReLU) run as PyTorch's quantized x86 kernels:
+the other four convolutions (each but the last fused with its ReLU) run as PyTorch's quantized oneDNN kernels:
 weights int8 per output channel, activations uint8 per tensor, with ranges calibrated once (histogram
 observers) on deterministic procedural images (:func:`calibration_images`: no photograph, no evaluation pair).
 The last layer's output is dequantized, so the features, the volumes and everything after them stay float32.
@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 CALIBRATION_SEED = 20261222
-ENGINE = "x86"
+ENGINE = "onednn"  # 1.35x the "x86" engine's speed for these layers on an AVX2 EPYC, equal accuracy
 
 
 def single_channel_conv(x: Tensor, conv: nn.Conv2d) -> Tensor:
@@ -104,7 +104,7 @@ class _Int8Tower(_FirstConvAsProduct):
 
 
 def int8_supported() -> bool:
-    """Whether this torch build has the x86 quantized engine."""
+    """Whether this torch build has the quantized engine the int8 tower uses (:data:`ENGINE`)."""
     return ENGINE in torch.backends.quantized.supported_engines
 
 
