@@ -22,7 +22,7 @@ from .model.full_res_step import full_res_subpixel
 from .model.precision import dtype_name, resolve_precision
 from .model.postprocess import (PostProcessConfig, error_refill, filter_disparity, left_right_fill,
                                upsample_disparity, upsample_map)
-from .model.stereo_model import PairFeatures, StereoModel, load_stereo_model
+from .model.stereo_model import PairFeatures, StereoModel, default_steps, load_stereo_model
 from .model.tower_inference import is_plain_tower
 from .presets import Preset, resolve_model
 from .runtime import release_growth
@@ -129,8 +129,7 @@ class StereoPipeline:
         self.device = torch.device(device)
         self.set_precision(precision)
         self.postprocess = PostProcessConfig.from_dict(preset.postprocess)
-        self.steps = (int(model.fine.cfg.steps) if model.fine is not None
-                      else int(model.lrcr.cfg.steps) if model.lrcr is not None else 1)
+        self.steps = default_steps(preset)
         self.input_scale = 1.0
         self.early_exit: float | None = model.lrcr.cfg.early_exit if model.lrcr is not None else None
 

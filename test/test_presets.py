@@ -63,3 +63,12 @@ def test_example_presets_run_the_shipped_weights_at_other_scales() -> None:
         default = resolve_model("default")
         assert (preset.scale != default.scale or preset.coarse_lrcr != default.coarse_lrcr
                 or preset.fine_lrcr != default.fine_lrcr), path.name
+
+
+def test_default_steps_are_those_of_the_recurrent_module_that_runs() -> None:
+    from lrcr_ros.model.stereo_model import default_steps
+
+    # default: the working-resolution LRCR's four steps, not its coarse chain's five; fast: the coarse LRCR's
+    assert default_steps(resolve_model("default")) == 4
+    assert default_steps(resolve_model("fast")) == 5
+    assert default_steps(resolve_model("mccnn_wta")) == 1

@@ -160,13 +160,13 @@ def _model_info(model: str, running: bool, fields: dict[str, Any], max_disparity
     info: dict[str, Any] = {"name": "(running stereo_node)", "description": "a node bag_replay did not start",
                             "learned": False, "max_disparity": None, "steps": None}
     if not running:
+        from ..model.stereo_model import default_steps
         from ..presets import resolve_model
 
         preset = resolve_model(model)
         info.update(name=preset.name, description=preset.description or preset.name,
                     learned=preset.method == "lrcr", max_disparity=int(max_disparity or preset.max_disparity),
-                    steps=(int(preset.lrcr.get("steps", 1)) if steps is None else int(steps))
-                    if preset.method == "lrcr" else 1)
+                    steps=(default_steps(preset) if steps is None else int(steps)) if preset.method == "lrcr" else 1)
     info.update(delta_d=fields.get("delta_d"), min_disparity=fields.get("min_disparity"),
                 message_max_disparity=fields.get("max_disparity"))
     return info

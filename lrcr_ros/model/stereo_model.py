@@ -50,6 +50,14 @@ def lrcr_config(preset: Preset) -> LRCRConfig:
     return LRCRConfig.from_dict({**preset.lrcr, "num_disparities": lrcr_levels(preset)})
 
 
+def default_steps(preset: Preset) -> int:
+    """The recurrent steps a preset runs unless told otherwise: its working-resolution LRCR's, else its LRCR's;
+    1 without either (WTA)."""
+    if preset.fine_lrcr:
+        return int(FineLRCRConfig.from_dict(preset.fine_lrcr).steps)
+    return int(lrcr_config(preset).steps) if preset.method == "lrcr" else 1
+
+
 # LRCR settings that change what trained weights compute without changing their shapes (the loader's strict
 # state-dict check cannot see them); the read-out, the number of steps and early exit stay free at inference.
 TRAINED_LRCR_SETTINGS = ("variant", "residual", "accumulate", "attention_gate", "share_views", "normalize_input")
