@@ -198,10 +198,21 @@ def test_stats_latency_rate_and_errors():
     assert kv["errors.size_mismatch"] == "1" and kv["messages_received"] == "4"
     assert kv["last_error"].startswith("size_mismatch")
     assert status_level(snap, previous_errors=0, silent_after_s=5)[0] == 1
+    assert kv["sync_wait_ms_last"] == "0.00" and kv["sync_last_slot"] == ""  # no set yet
     assert status_level(snap, previous_errors=1, silent_after_s=5)[0] == 0
     clock.t = 20.0
     level, message = status_level(stats.snapshot(), previous_errors=1, silent_after_s=5)
     assert level == 1 and "no input" in message
+
+
+def test_stats_name_the_input_that_completed_the_last_set_and_its_wait():
+    stats = NodeStats(clock=FakeClock())
+    stats.synced({"left_image": 10.0, "right_image": 10.02, "left_info": 10.01, "right_info": 12.71})
+    kv = dict(key_values(stats.snapshot()))
+    assert kv["sync_wait_ms_last"] == "2710.00" and kv["sync_last_slot"] == "right_info"
+    stats.synced({"left_image": 20.0, "right_image": 20.0})
+    kv = dict(key_values(stats.snapshot()))
+    assert kv["sync_wait_ms_last"] == "0.00" and kv["sync_last_slot"] in ("left_image", "right_image")
 
 
 def test_throttle_counts_suppressed_calls_per_key():

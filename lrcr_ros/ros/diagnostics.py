@@ -28,6 +28,8 @@ class StatsSnapshot:
     seconds_since_input: float
     seconds_since_output: float
     extra: dict[str, str] = field(default_factory=dict)
+    sync_wait_ms_last: float = 0.0  # the last set: from its first message arriving to its last
+    sync_last_slot: str = ""  # the slot whose message completed that set
 
     @property
     def errors_total(self) -> int:
@@ -49,6 +51,8 @@ class NodeStats:
         self._started = clock()
         self._last_input: float | None = None
         self._last_output: float | None = None
+        self._sync_wait_ms = 0.0
+        self._sync_last_slot = ""
 
     def count(self, key: str, n: int = 1) -> None:
         with self._lock:
@@ -60,6 +64,17 @@ class NodeStats:
         with self._lock:
             self.errors[kind] = self.errors.get(kind, 0) + 1
             self.last_error = f"{kind}: {message}"
+
+    def synced(self, arrivals: dict[str, float]) -> None:
+        """A set completed; ``arrivals``: when each slot's message of it arrived (monotonic seconds). Records how
+        long the set waited for its last message, and which slot that was (a late topic or a stalled
+        transport, against a slow pipeline)."""
+        if not arrivals:
+            return
+        last = max(arrivals, key=arrivals.__getitem__)
+        with self._lock:
+            self._sync_wait_ms = (arrivals[last] - min(arrivals.values())) * 1000.0
+            self._sync_last_slot = last
 
     def output(self, latency_s: float) -> None:
         now = self._clock()
@@ -83,7 +98,8 @@ class NodeStats:
                 latency_ms_max=max(lat) if lat else 0.0,
                 output_rate_hz=rate, last_error=self.last_error,
                 seconds_since_input=now - (self._last_input if self._last_input is not None else self._started),
-                seconds_since_output=now - (self._last_output if self._last_output is not None else self._started))
+                seconds_since_output=now - (self._last_output if self._last_output is not None else self._started),
+                sync_wait_ms_last=self._sync_wait_ms, sync_last_slot=self._sync_last_slot)
 
 
 class Throttle:
@@ -127,7 +143,9 @@ def key_values(snap: StatsSnapshot) -> list[tuple[str, str]]:
           ("latency_ms_mean", f"{snap.latency_ms_mean:.2f}"),
           ("latency_ms_max", f"{snap.latency_ms_max:.2f}"),
           ("seconds_since_input", f"{snap.seconds_since_input:.2f}"),
-          ("seconds_since_output", f"{snap.seconds_since_output:.2f}")]
+          ("seconds_since_output", f"{snap.seconds_since_output:.2f}"),
+          ("sync_wait_ms_last", f"{snap.sync_wait_ms_last:.2f}"),
+          ("sync_last_slot", snap.sync_last_slot)]
     kv += [(k, str(v)) for k, v in sorted(snap.counters.items())]
     kv.append(("errors_total", str(snap.errors_total)))
     kv += [(f"errors.{k}", str(v)) for k, v in sorted(snap.errors.items())]

@@ -263,6 +263,7 @@ class StereoNode(Node):
         self._report_lost_pairs()
         if found is not None:
             self._last_set_time = now
+            self.stats.synced({name: part.received for name, part in found.items()})
             self.worker.submit(StereoSet(found["left_image"].msg, found["right_image"].msg,
                                          found["left_info"].msg if "left_info" in found else None,
                                          found["right_info"].msg if "right_info" in found else None, now))
