@@ -70,11 +70,6 @@ def configure_allocator() -> str:
     return _state.policy
 
 
-def allocator_policy() -> str:
-    """The policy in force in this process (``system`` until :func:`configure_allocator` ran)."""
-    return _state.policy or "system"
-
-
 def release_growth() -> bool:
     """After a frame, under ``keep``: return the heap's free pages to the system if the resident set has grown
     past :data:`GROWTH_LIMIT` times its size after frame :data:`REFERENCE_FRAME`. Returns whether it did; a
