@@ -148,15 +148,20 @@ def shipped_calibrations() -> dict[str, dict]:
     return dict(json.loads(CALIBRATION_FILE.read_text()).get("towers", {}))
 
 
+def _int8_layers(model: nn.Module) -> list[nn.Module]:
+    """A converted int8 copy's quantized layers, in order (those with an output scale and zero point)."""
+    return [m for m in model.rest if hasattr(m, "zero_point")]
+
+
 def activation_ranges(model: nn.Module) -> dict[str, list]:
     """A converted int8 copy's activation quantization: ``{"input": [scale, zero_point], "layers": [[scale,
     zero_point], ...]}`` (the quantized input of the second convolution, then each int8 layer's output)."""
-    layers = [[float(m.scale), int(m.zero_point)] for m in model.rest if hasattr(m, "zero_point")]
+    layers = [[float(m.scale), int(m.zero_point)] for m in _int8_layers(model)]
     return {"input": [float(model.quant.scale), int(model.quant.zero_point)], "layers": layers}
 
 
 def _set_activation_ranges(model: nn.Module, ranges: dict[str, list]) -> None:
-    convs = [m for m in model.rest if hasattr(m, "zero_point")]
+    convs = _int8_layers(model)
     if len(convs) != len(ranges["layers"]):
         raise ValueError(f"{len(ranges['layers'])} layer ranges for {len(convs)} int8 layers")
     model.quant.scale.fill_(float(ranges["input"][0]))
