@@ -33,7 +33,8 @@ def installed_env(workspace) -> dict[str, str]:
 def test_install_layout(workspace):
     pkg = workspace / "lrcr_ros"
     for rel in ("lib/lrcr_ros/stereo_node", "lib/lrcr_ros/predict", "share/lrcr_ros/package.xml",
-                "share/lrcr_ros/config/stereo_node.yaml", "share/lrcr_ros/launch/stereo.launch.py",
+                "share/lrcr_ros/config/stereo_node.yaml", "share/lrcr_ros/config/dds/fastdds_large_images.xml",
+                "share/lrcr_ros/launch/stereo.launch.py",
                 "share/ament_index/resource_index/packages/lrcr_ros"):
         assert (pkg / rel).is_file(), rel
     presets = sorted(p.name for p in (pkg / "share/lrcr_ros/config/presets").glob("*.yaml"))

@@ -171,3 +171,40 @@ def test_pairs_wait_for_their_camera_info_and_lost_ones_are_counted(context, tin
         (msg,) = node.pub_disparity.messages
         assert msg.header.stamp.sec == 12 and msg.f == FOCAL
         assert node.stats.snapshot().counters["pairs_without_camera_info"] == 2  # 11 was older than the set
+
+
+class LogRecorder:
+    def __init__(self) -> None:
+        self.warnings: list[str] = []
+
+    def warning(self, text: str) -> None:
+        self.warnings.append(text)
+
+    def info(self, text: str) -> None:
+        pass
+
+
+def test_lost_partners_of_large_images_name_the_shared_memory_segment(context, tiny):
+    big = np.zeros((480, 640, 3), np.uint8)  # 0.92 MB: over Fast DDS's 512 KB default segment
+    with node_with(context, model=str(tiny), threads=1, queue_size=2) as node:
+        log = LogRecorder()
+        node.get_logger = lambda: log
+        for sec in (20, 21, 22, 23):  # right images whose left partners were lost: they leave the queue alone
+            node._received("right_image", image_msg(big, "rgb8", stamp(sec), FRAME_RIGHT))
+        node._warn_lost_large_messages()
+        (text,) = log.warnings
+        assert text.startswith("2 input message(s) found no partner") and "0.9 MB" in text
+        assert "512 KB" in text and "fastdds_large_images.xml" in text
+        node._warn_lost_large_messages()  # nothing new since: no second warning
+        assert len(log.warnings) == 1
+
+
+def test_lost_partners_of_small_images_get_no_transport_hint(context, tiny, pair):
+    with node_with(context, model=str(tiny), threads=1, queue_size=2) as node:
+        log = LogRecorder()
+        node.get_logger = lambda: log
+        for sec in (20, 21, 22, 23):
+            node._received("right_image", image_msg(pair[1], "rgb8", stamp(sec), FRAME_RIGHT))
+        assert node.sync.unmatched == 2
+        node._warn_lost_large_messages()
+        assert log.warnings == []

@@ -121,3 +121,19 @@ def test_ship_fine_run_copies_a_runs_checkpoint_logs_and_curves_and_refuses_a_ru
     assert (tmp_path / "w.pt").read_text() == "weights" and not (tmp_path / "w2.pt").exists()
     assert sorted(p.name for p in (tmp_path / "logs").iterdir()) == [
         "best.json", "config.json", "curves.png", "log.csv", "resume.pt"]
+
+
+def test_fastdds_large_images_reports_each_pair(tmp_path):
+    import json
+
+    from ros_harness import ros_env, write_tiny_preset
+
+    env = ros_env(73)
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "fastdds_large_images.py"),
+                           "--model", str(write_tiny_preset(tmp_path)), "--size", "320x240", "--pairs", "2",
+                           "--qos", "best_effort", "--threads", "1", "--domain-id", "73"],
+                          capture_output=True, text=True, timeout=300, env=env, cwd=str(tmp_path))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert (result["answered"], result["pairs"], result["publisher"], result["node"]) == (2, 2, "auto", "auto")
+    assert len(result["ms"]) == 2 and result["node_transport"][0].startswith("Fast DDS profile ")

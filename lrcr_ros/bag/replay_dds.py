@@ -58,6 +58,9 @@ class ReplayNode:
         from stereo_msgs.msg import DisparityImage
 
         self.namespace = M.namespace(namespace)
+        from ..ros.fastdds_profile import apply_profile
+
+        apply_profile()  # this process publishes the bag's images: its segment must hold them
         self.context = rclpy.context.Context()
         kwargs = {"domain_id": domain_id} if domain_id is not None else {}
         rclpy.init(context=self.context, **kwargs)

@@ -20,12 +20,15 @@ from typing import Any
 
 import numpy as np
 
+from ..ros.fastdds_profile import profile_in_force
+
 COLD_START_METHOD = ("stereo_node started as a fresh process (model loaded from disk, warm-up pair of the "
                      "benchmark pair's size); once its diagnostics say ready and it subscribes to the inputs, "
                      "the benchmark pair with camera_info, 4 times one after another; first_frame_ms / "
                      "next_frames_ms: from publishing a pair to its disparity arriving (DDS transport of two "
                      "640x480 images included); node ms: the node's own latency from its diagnostics (a "
-                     "synchronised set to its outputs published)")
+                     "synchronised set to its outputs published); both processes load lrcr_ros's Fast DDS profile "
+                     "(16 MB shared-memory segments, docs/node.md) unless LRCR_ROS_FASTDDS_PROFILE says otherwise")
 
 
 def _stereo_messages(left: np.ndarray, right: np.ndarray, sec: int) -> list[tuple[str, Any]]:
@@ -53,9 +56,10 @@ def _round(value: float | None) -> float | None:
 
 
 class _Probe:
-    """A node that publishes the node's inputs and records its disparity and diagnostics state."""
+    """A node that publishes the node's inputs (reliable, or best effort as camera drivers do) and records its
+    disparity and diagnostics state."""
 
-    def __init__(self, namespace: str, domain_id: int) -> None:
+    def __init__(self, namespace: str, domain_id: int, reliable_inputs: bool = True) -> None:
         import rclpy
         import rclpy.qos as qos
         from diagnostic_msgs.msg import DiagnosticArray
@@ -63,11 +67,15 @@ class _Probe:
         from sensor_msgs.msg import CameraInfo, Image
         from stereo_msgs.msg import DisparityImage
 
+        from ..ros.fastdds_profile import apply_profile
+
+        apply_profile()  # this process publishes the pairs: its shared-memory segment must hold them
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node("lrcr_cold_start_probe", namespace=namespace, context=self.context)
         reliable = qos.QoSProfile(depth=5, reliability=qos.ReliabilityPolicy.RELIABLE)
-        self.pubs = {t: self.node.create_publisher(CameraInfo if t.endswith("info") else Image, t, reliable)
+        inputs = reliable if reliable_inputs else qos.qos_profile_sensor_data
+        self.pubs = {t: self.node.create_publisher(CameraInfo if t.endswith("info") else Image, t, inputs)
                      for t in ("left/camera_info", "left/image_rect", "right/camera_info", "right/image_rect")}
         self.lock = threading.Condition()
         self.answers: dict[int, float] = {}
@@ -147,7 +155,7 @@ def measure_cold_start(model: str, left: np.ndarray, right: np.ndarray, threads:
            "PYTHONUNBUFFERED": "1", "RCUTILS_LOGGING_BUFFERED_STREAM": "0"}
     env.pop("ROS_LOCALHOST_ONLY", None)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    probe = _Probe(namespace, domain_id)
+    probe = _Probe(namespace, domain_id)  # loads the Fast DDS profile here; the node loads its own
     cmd = [sys.executable, "-m", "lrcr_ros", "stereo_node", "--ros-args", "-r", f"__ns:={namespace}",
            "-p", f"model:={model}", "-p", f"threads:={int(threads)}", "-p", "publish.attention:=false", "-p", "diagnostics_period:=0.1", "-p", "input_qos:=reliable",
            "-p", f"warm_up_size:={left.shape[1]}x{left.shape[0]}"]
@@ -179,7 +187,7 @@ def measure_cold_start(model: str, left: np.ndarray, right: np.ndarray, threads:
                 "next_frames_ms": round(statistics.median(latencies[1:]), 1),
                 "first_frame_node_ms": _round(node_ms[0]),
                 "next_frames_node_ms": _round(statistics.median(node_ms[1:]) if None not in node_ms[1:] else None),
-                "threads": int(threads)}
+                "threads": int(threads), "fastdds_profile": profile_in_force()}
     finally:
         proc.terminate()
         try:

@@ -37,7 +37,10 @@ def run(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+    from .fastdds_profile import apply_profile
+
     ros_args = list(getattr(args, "ros_args", []))
+    profile = apply_profile()  # before the participant exists: it reads the profile once, when created
     try:
         rclpy.init(args=[NODE_NAME, *ros_args])
     except Exception as exc:  # noqa: BLE001 - rclpy's RCLError: a bad --ros-args block or params file
@@ -47,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
         from .stereo_node import StereoNode
 
         node = StereoNode()
+        node.get_logger().info(f"transport: {profile.reason}")
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         deadline = time.monotonic() + args.duration if args.duration > 0 else None

@@ -27,6 +27,7 @@ from ..pipeline import StereoPipeline, to_gray
 from . import messages
 from .diagnostics import NodeStats, Throttle, diagnostic_array, status_level
 from .disparity_fields import StereoCalibration, calibration_for_images
+from .fastdds_profile import lost_sample_hint, profile_in_force
 from .image_codec import DecodedImage, ImageError, decode_image_message
 from .node import NODE_NAME
 from .outputs import FrameIds, OutputSelection, PipelineFacts, build_outputs
@@ -122,6 +123,8 @@ class StereoNode(Node):
         self._previous_errors = 0
         self._started = time.monotonic()
         self._last_message: dict[str, float] = {}
+        self._largest_image = 0  # bytes of the largest image message received
+        self._unmatched_seen = 0
         self._last_set_time: float | None = None
         self._lost_seen: dict[tuple[str, ...], int] = {}
         self._subscribed_at = self._started
@@ -259,6 +262,8 @@ class StereoNode(Node):
         now = time.monotonic()
         self._last_message[slot] = now
         self.stats.count("messages_received")
+        if slot in IMAGE_SLOTS:
+            self._largest_image = max(self._largest_image, len(msg.data))
         found = self.sync.add(slot, stamp_to_ns(msg.header.stamp), msg, now)
         self._report_lost_pairs()
         if found is not None:
@@ -288,7 +293,8 @@ class StereoNode(Node):
                 more = f" ({suppressed} more like it suppressed)" if suppressed else ""
                 advice = ("publish camera_info with the images' stamps, set approximate_sync:=true for nearby "
                           "stamps, or use_camera_info:=false to run without calibration"
-                          if slot in INFO_SLOTS else "left and right stamps must match (or approximate_sync:=true)")
+                          if slot in INFO_SLOTS else "left and right stamps must match (or approximate_sync:=true)"
+                          + lost_sample_hint(self._largest_image))
                 self.get_logger().warning(f"dropped {new} stereo pair(s) with nothing on {topic} for their stamp: "
                                           f"{advice}{more}")
 
@@ -312,6 +318,8 @@ class StereoNode(Node):
                      == qos.ReliabilityPolicy.BEST_EFFORT else "reliable")
                     for i in self.get_publishers_info_by_topic(sub.topic_name)]
             hint = silence_hint(sub.topic_name, pubs, self.reliable_inputs)
+            if pubs and slot in IMAGE_SLOTS:
+                hint += lost_sample_hint(self._largest_image)
             if slot in INFO_SLOTS:
                 hint += "; without camera_info no disparity is published (use_camera_info:=false runs without)"
             self.get_logger().warning(f"no message on {sub.topic_name} for {now - last:.0f} s: {hint}")
@@ -323,6 +331,16 @@ class StereoNode(Node):
             self.get_logger().warning(
                 f"images arrive but no synchronised set for {limit:.0f} s (waiting per input: {pending}); "
                 "left/right (and camera_info) stamps must be equal, or set approximate_sync:=true")
+        self._warn_lost_large_messages()
+
+    def _warn_lost_large_messages(self) -> None:
+        """Warn (throttled) when messages found no partner since the last check and the images are larger than
+        Fast DDS's default shared-memory segment: the likeliest cause is the publisher's transport."""
+        assert self.sync is not None
+        new, self._unmatched_seen = self.sync.unmatched - self._unmatched_seen, self.sync.unmatched
+        hint = lost_sample_hint(self._largest_image)
+        if new > 0 and hint and not self.cfg["approximate_sync"] and self.throttle.ready("large_messages")[0]:
+            self.get_logger().warning(f"{new} input message(s) found no partner in the last second{hint}")
 
     # -- worker -----------------------------------------------------------------------------------------
     def _bad_input(self, kind: str, message: str) -> None:
@@ -415,7 +433,8 @@ class StereoNode(Node):
         snap.extra.update(state="ready" if self.ready else "loading", model=str(self.cfg["model"]),
                           device=str(self.cfg["device"]), input_qos=str(self.cfg["input_qos"]),
                           sync="approximate" if self.cfg["approximate_sync"] else "exact",
-                          use_camera_info=str(bool(self.cfg["use_camera_info"])).lower())
+                          use_camera_info=str(bool(self.cfg["use_camera_info"])).lower(),
+                          fastdds_profile=profile_in_force())
         if not self.ready:
             level, message = 0, f"loading model {self.cfg['model']!r} ({time.monotonic() - self._started:.0f} s)"
         else:
