@@ -15,7 +15,8 @@ H, W = 120, 160
 def node(tmp_path_factory, tiny, tester):
     params = {"model": str(tiny), "threads": 1, "diagnostics_period": 0.2,
               "publish": {"attention": True, "right": True, "depth": True, "points2": True},
-              "points2_attention_threshold": 0.5}
+              "points2_attention_threshold": 0.5,
+              "qos_overrides": {"/left/image_rect": {"subscription": {"reliability": "reliable"}}}}
     with running_node(tester, tmp_path_factory.mktemp("node"), params, DOMAIN_ID) as proc:
         yield proc
     assert proc.proc.returncode in (0, -15), f"stereo_node exited with {proc.proc.returncode}"
@@ -24,6 +25,16 @@ def node(tmp_path_factory, tiny, tester):
 @pytest.fixture(scope="module")
 def expected(pipe, pair):
     return pipe(pair[0], pair[1], channel_order="rgb")
+
+
+def test_a_qos_override_in_the_params_file_reaches_one_subscription(node, tester):
+    import rclpy.qos as qos
+
+    def reliability(topic: str) -> list:
+        return [i.qos_profile.reliability for i in tester.node.get_subscriptions_info_by_topic(topic)
+                if i.node_name == "stereo_node"]
+    assert reliability("/left/image_rect") == [qos.ReliabilityPolicy.RELIABLE]  # qos_overrides
+    assert reliability("/right/image_rect") == [qos.ReliabilityPolicy.BEST_EFFORT]  # input_qos: sensor_data
 
 
 def test_disparity_matches_pipeline(node, tester, pair, expected):

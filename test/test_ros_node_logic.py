@@ -208,3 +208,22 @@ def test_lost_partners_of_small_images_get_no_transport_hint(context, tiny, pair
         assert node.sync.unmatched == 2
         node._warn_lost_large_messages()
         assert log.warnings == []
+
+
+def test_qos_overrides_change_one_input_and_one_output(context, tiny):
+    """stereo_image_proc's convention: qos_overrides.<topic>.subscription|publisher.<policy> parameters."""
+    import rclpy.qos as qos
+
+    overrides = {"qos_overrides./left/image_rect.subscription.reliability": "reliable",
+                 "qos_overrides./left/image_rect.subscription.depth": 3,
+                 "qos_overrides./disparity.publisher.depth": 7}
+    with node_with(context, model=str(tiny), threads=1, **overrides) as node:
+        subs = node.subscriptions_by_slot
+        assert subs["left_image"].qos_profile.reliability == qos.ReliabilityPolicy.RELIABLE
+        assert subs["left_image"].qos_profile.depth == 3
+        assert subs["right_image"].qos_profile.reliability == qos.ReliabilityPolicy.BEST_EFFORT  # input_qos
+        assert node.reliable_input == {"left_image": True, "right_image": False, "left_info": False,
+                                       "right_info": False}
+        assert node.get_parameter("qos_overrides./disparity.publisher.depth").value == 7
+        assert node.get_parameter("qos_overrides./attention.publisher.depth").value == 2  # output_qos_depth
+    assert qos.qos_profile_sensor_data.reliability == qos.ReliabilityPolicy.BEST_EFFORT  # shared, untouched

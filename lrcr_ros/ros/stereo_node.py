@@ -9,6 +9,7 @@ first frame is answered as fast as the rest. Callbacks only synchronise (both im
 """
 from __future__ import annotations
 
+import copy
 import threading
 import time
 from dataclasses import dataclass
@@ -19,6 +20,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from stereo_msgs.msg import DisparityImage
 
@@ -132,6 +134,7 @@ class StereoNode(Node):
         self.sync: StereoSynchronizer | None = None
         self.worker: LatestWorker[StereoSet] | None = None
         self.subscriptions_by_slot: dict[str, Any] = {}
+        self.reliable_input: dict[str, bool] = {}  # per input slot, after qos_overrides
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(float(self.cfg["diagnostics_period"]), self._publish_diagnostics)
         # a bad warm_up_size is an error here, not in the loader thread
@@ -174,19 +177,23 @@ class StereoNode(Node):
         self._announce_ready()
 
     def _create_publishers(self) -> None:
+        """Reliable KEEP_LAST publishers of ``output_qos_depth``; ``qos_overrides.<topic>.publisher.*`` (history,
+        depth, reliability) parameters override that per topic, as in stereo_image_proc."""
         cfg = self.cfg
-        out_qos = qos.QoSProfile(depth=int(cfg["output_qos_depth"]), reliability=qos.ReliabilityPolicy.RELIABLE,
-                                 history=qos.HistoryPolicy.KEEP_LAST)
+
+        def publisher(msg_type: Any, topic: str) -> Any:
+            out_qos = qos.QoSProfile(depth=int(cfg["output_qos_depth"]), reliability=qos.ReliabilityPolicy.RELIABLE,
+                                     history=qos.HistoryPolicy.KEEP_LAST)
+            return self.create_publisher(msg_type, topic, out_qos,
+                                         qos_overriding_options=QoSOverridingOptions.with_default_policies())
+
         right, attention = cfg["publish.right"], cfg["publish.attention"]
-        self.pub_disparity = self.create_publisher(DisparityImage, "disparity", out_qos)
-        self.pub_attention = self.create_publisher(Image, "attention", out_qos) if attention else None
-        self.pub_right_disparity = (self.create_publisher(DisparityImage, "right/disparity", out_qos)
-                                    if right else None)
-        self.pub_right_attention = (self.create_publisher(Image, "right/attention", out_qos)
-                                    if right and attention else None)
-        self.pub_depth = self.create_publisher(Image, "depth", out_qos) if cfg["publish.depth"] else None
-        self.pub_points = (self.create_publisher(PointCloud2, "points2", out_qos)
-                           if cfg["publish.points2"] else None)
+        self.pub_disparity = publisher(DisparityImage, "disparity")
+        self.pub_attention = publisher(Image, "attention") if attention else None
+        self.pub_right_disparity = publisher(DisparityImage, "right/disparity") if right else None
+        self.pub_right_attention = publisher(Image, "right/attention") if right and attention else None
+        self.pub_depth = publisher(Image, "depth") if cfg["publish.depth"] else None
+        self.pub_points = publisher(PointCloud2, "points2") if cfg["publish.points2"] else None
 
     @property
     def input_slots(self) -> tuple[str, ...]:
@@ -198,16 +205,18 @@ class StereoNode(Node):
         tolerance = float(cfg["approximate_sync_tolerance_seconds"]) if cfg["approximate_sync"] else 0.0
         self.sync = StereoSynchronizer(self.input_slots, queue_size=int(cfg["queue_size"]),
                                        tolerance_ns=int(round(tolerance * 1e9)))
-        self.reliable_inputs = cfg["input_qos"] == "reliable"
-        in_qos = (qos.QoSProfile(depth=int(cfg["queue_size"]), reliability=qos.ReliabilityPolicy.RELIABLE,
-                                 history=qos.HistoryPolicy.KEEP_LAST)
-                  if self.reliable_inputs else qos.qos_profile_sensor_data)
         for slot in self.input_slots:
+            # a fresh profile each: qos_overrides.<topic>.subscription.* parameters change it in place
+            in_qos = (qos.QoSProfile(depth=int(cfg["queue_size"]), reliability=qos.ReliabilityPolicy.RELIABLE,
+                                     history=qos.HistoryPolicy.KEEP_LAST)
+                      if cfg["input_qos"] == "reliable" else copy.copy(qos.qos_profile_sensor_data))
             events = SubscriptionEventCallbacks(
                 incompatible_qos=lambda status, slot=slot: self._incompatible_qos(slot, status))
             self.subscriptions_by_slot[slot] = self.create_subscription(
                 Image if slot in IMAGE_SLOTS else CameraInfo, INPUT_TOPICS[slot],
-                lambda msg, slot=slot: self._received(slot, msg), in_qos, event_callbacks=events)
+                lambda msg, slot=slot: self._received(slot, msg), in_qos, event_callbacks=events,
+                qos_overriding_options=QoSOverridingOptions.with_default_policies())
+            self.reliable_input[slot] = in_qos.reliability == qos.ReliabilityPolicy.RELIABLE
         self.create_timer(1.0, self._check_silence)
 
     def _announce_ready(self) -> None:
@@ -304,7 +313,7 @@ class StereoNode(Node):
         self.get_logger().error(
             f"a publisher on {topic} offers QoS incompatible with this node's {self.cfg['input_qos']} "
             f"subscription ({policy}), so none of its messages arrive; "
-            + ("set input_qos:=sensor_data" if self.reliable_inputs else "check the publisher's QoS"))
+            + ("set input_qos:=sensor_data" if self.reliable_input.get(slot) else "check the publisher's QoS"))
 
     def _check_silence(self) -> None:
         """Warn (throttled) about input topics that have been silent, with a hint why."""
@@ -317,7 +326,7 @@ class StereoNode(Node):
             pubs = [(i.node_name, "best_effort" if i.qos_profile.reliability
                      == qos.ReliabilityPolicy.BEST_EFFORT else "reliable")
                     for i in self.get_publishers_info_by_topic(sub.topic_name)]
-            hint = silence_hint(sub.topic_name, pubs, self.reliable_inputs)
+            hint = silence_hint(sub.topic_name, pubs, self.reliable_input[slot])
             if pubs and slot in IMAGE_SLOTS:
                 hint += lost_sample_hint(self._largest_image)
             if slot in INFO_SLOTS:
