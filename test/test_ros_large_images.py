@@ -8,10 +8,12 @@ publishes them. The publisher runs in a fresh process because Fast DDS reads its
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
+from lrcr_ros.ros.fastdds_profile import PROFILE_ENV, USER_TRANSPORT_VARS
 from ros_harness import PYTHON, REPO
 
 DOMAIN_ID = 71
@@ -54,9 +56,7 @@ print("RESULT " + json.dumps({{"answered": answered, "publisher_profile": str(ch
 def test_640x480_best_effort_pairs_reach_the_node(tmp_path):
     script = PUBLISHER.format(test_dir=str(Path(__file__).parent), folder=str(tmp_path), domain=DOMAIN_ID,
                               pairs=PAIRS)
-    env = {k: v for k, v in __import__("os").environ.items()
-           if k not in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
-                        "FASTDDS_BUILTIN_TRANSPORTS", "LRCR_ROS_FASTDDS_PROFILE")}
+    env = {k: v for k, v in os.environ.items() if k not in (*USER_TRANSPORT_VARS, PROFILE_ENV)}
     done = subprocess.run([PYTHON, "-c", script], cwd=str(tmp_path), env=env, capture_output=True, text=True,
                           timeout=240)
     lines = [ln for ln in done.stdout.splitlines() if ln.startswith("RESULT ")]
