@@ -38,14 +38,16 @@ def context():
 
 
 @contextmanager
-def node_with(context, **params):
-    """A StereoNode with these parameter overrides whose disparity, attention and depth publishers are
-    recorders; destroyed on exit."""
+def node_with(context, remap: dict[str, str] | None = None, **params):
+    """A StereoNode with these parameter overrides (and ``--ros-args -r`` remappings) whose disparity,
+    attention and depth publishers are recorders; destroyed on exit."""
     from rclpy.parameter import Parameter
 
     from lrcr_ros.ros.stereo_node import StereoNode
 
-    node = StereoNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    cli_args = ["--ros-args", *(a for k, v in (remap or {}).items() for a in ("-r", f"{k}:={v}"))]
+    node = StereoNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
+                      cli_args=cli_args)
     try:
         assert not node.ready and node.subscriptions_by_slot == {}  # nothing subscribed while loading
         node.wait_ready()
@@ -227,3 +229,48 @@ def test_qos_overrides_change_one_input_and_one_output(context, tiny):
         assert node.get_parameter("qos_overrides./disparity.publisher.depth").value == 7
         assert node.get_parameter("qos_overrides./attention.publisher.depth").value == 2  # output_qos_depth
     assert qos.qos_profile_sensor_data.reliability == qos.ReliabilityPolicy.BEST_EFFORT  # shared, untouched
+
+
+def compressed_msg(pixels_rgb: np.ndarray, st, frame_id: str, fmt: str = "png", data: bytes | None = None):
+    """A sensor_msgs/CompressedImage as image_transport's compressed plugin writes colour: BGR, then encoded."""
+    from sensor_msgs.msg import CompressedImage
+
+    ok, buf = cv2.imencode(f".{fmt}", np.ascontiguousarray(pixels_rgb[:, :, ::-1]))
+    assert ok
+    msg = CompressedImage(format=f"rgb8; {'jpeg' if fmt == 'jpg' else fmt} compressed bgr8")
+    msg.header.stamp, msg.header.frame_id = st, frame_id
+    msg.data = buf.tobytes() if data is None else data
+    return msg
+
+
+def test_compressed_transport_subscribes_the_remapped_base_plus_compressed_and_decodes(context, tiny, pair):
+    from sensor_msgs.msg import CompressedImage
+
+    from lrcr_ros.pipeline import StereoPipeline
+
+    with node_with(context, remap={"left/image_rect": "/cam/left/image_rect_color"}, model=str(tiny), threads=1,
+                   image_transport="compressed") as node:
+        subs = node.subscriptions_by_slot
+        assert subs["left_image"].topic_name == "/cam/left/image_rect_color/compressed"
+        assert subs["right_image"].topic_name == "/right/image_rect/compressed"
+        assert subs["left_image"].msg_type is CompressedImage and subs["left_info"].topic_name == "/left/camera_info"
+        li, ri = camera_infos(stamp(30), W, H)
+        node._received("left_info", li)
+        node._received("right_info", ri)
+        node._received("left_image", compressed_msg(pair[0], stamp(30), FRAME_LEFT))
+        node._received("right_image", compressed_msg(pair[1], stamp(30), FRAME_RIGHT))
+        wait_idle(node)
+        (msg,) = node.pub_disparity.messages
+        assert msg.header.frame_id == FRAME_LEFT and msg.header.stamp.sec == 30
+        ref = StereoPipeline.from_model(str(tiny), threads=1)(*pair, channel_order="rgb", right_view=False)
+        assert_disparity_close(disparity_array(msg), ref.disparity)  # PNG is lossless: the raw pair's result
+        # bytes that are no image: one counted error naming the format, and no output
+        for slot, side in (("left_info", li), ("right_info", ri)):
+            side.header.stamp = stamp(31)
+            node._received(slot, side)
+        node._received("left_image", compressed_msg(pair[0], stamp(31), FRAME_LEFT, data=b"not an image"))
+        node._received("right_image", compressed_msg(pair[1], stamp(31), FRAME_RIGHT))
+        wait_idle(node)
+        snap = node.stats.snapshot()
+        assert len(node.pub_disparity.messages) == 1 and snap.errors["undecodable"] == 1
+        assert "png" in snap.last_error and "12 bytes" in snap.last_error

@@ -1,4 +1,5 @@
-"""sensor_msgs/Image <-> numpy without cv_bridge: pure functions over (encoding, size, step, endianness, bytes).
+"""sensor_msgs/Image <-> numpy without cv_bridge: pure functions over (encoding, size, step, endianness, bytes),
+and sensor_msgs/CompressedImage (image_transport's ``compressed``: JPEG or PNG) -> numpy.
 
 Used by the node (rclpy messages) and the bag tools (rosbags messages) alike, so both decode identically.
 """
@@ -28,7 +29,7 @@ ENCODINGS: dict[str, tuple[np.dtype, int, str]] = {
 
 class ImageError(InputError):
     """A bad Image message; ``kind`` names the problem for counters: unsupported_encoding, zero_size,
-    step_too_small, data_too_short or non_finite."""
+    step_too_small, data_too_short, non_finite or (CompressedImage) undecodable."""
 
     def __init__(self, kind: str, message: str) -> None:
         super().__init__(message)
@@ -72,9 +73,37 @@ def decode_image(encoding: str, height: int, width: int, step: int, is_bigendian
     return DecodedImage(pixels, order)
 
 
+def decode_compressed_image(fmt: str, data: bytes | bytearray | memoryview | np.ndarray) -> DecodedImage:
+    """Decode a CompressedImage's JPEG or PNG bytes as image_transport's ``compressed`` plugin writes them
+    (``format`` "jpeg", "png" or "rgb8; jpeg compressed bgr8"; colour is stored as BGR, so it decodes to bgr;
+    a 16-bit PNG stays uint16). :class:`ImageError` when the bytes are not an image OpenCV can read."""
+    import cv2
+
+    buf = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.view(np.uint8).ravel()
+    if buf.size == 0:
+        raise ImageError("zero_size", f"compressed image ({fmt!r}) has no data")
+    pixels = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    if pixels is None or pixels.size == 0:
+        kind = fmt.split(";")[-1].strip() or "unknown format"
+        raise ImageError("undecodable", f"compressed image ({kind}, {buf.size} bytes) is not a JPEG or PNG "
+                         "OpenCV can decode (compressedDepth and theora are not supported)")
+    if pixels.dtype not in (np.uint8, np.uint16):
+        raise ImageError("unsupported_encoding", f"compressed image decodes to {pixels.dtype}; 8 or 16 bit needed")
+    if pixels.ndim == 3 and pixels.shape[2] == 1:
+        pixels = pixels[:, :, 0]
+    return DecodedImage(pixels, "gray" if pixels.ndim == 2 else "bgr")
+
+
+def is_compressed(msg: Any) -> bool:
+    """A sensor_msgs/CompressedImage (it has ``format`` and no ``encoding``)."""
+    return hasattr(msg, "format") and not hasattr(msg, "encoding")
+
+
 def decode_image_message(msg: Any) -> DecodedImage:
-    """Decode a sensor_msgs/Image of any message library (rclpy or rosbags): its encoding, height, width,
-    step, is_bigendian and data fields."""
+    """Decode a sensor_msgs/Image (its encoding, height, width, step, is_bigendian and data fields) or a
+    sensor_msgs/CompressedImage (format, data) of any message library (rclpy or rosbags)."""
+    if is_compressed(msg):
+        return decode_compressed_image(str(msg.format), msg.data)
     return decode_image(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.is_bigendian, msg.data)
 
 

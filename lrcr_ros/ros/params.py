@@ -15,6 +15,7 @@ from ..model.postprocess import LR_FILLS
 from ..model.precision import PRECISION_HELP, PRECISIONS
 
 INPUT_QOS_CHOICES = ("sensor_data", "reliable")
+IMAGE_TRANSPORTS = ("raw", "compressed")
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,9 @@ STATIC_PARAMS: tuple[ParamSpec, ...] = (
               "pair (faster start, slower first frame)"),
     ParamSpec("input_qos", "sensor_data", "QoS of the input subscriptions: sensor_data (best effort, REP 2003) "
               "or reliable", choices=INPUT_QOS_CHOICES),
+    ParamSpec("image_transport", "raw", "how the images come, as image_transport names it: raw (sensor_msgs/Image "
+              "on left/image_rect) or compressed (sensor_msgs/CompressedImage, JPEG or PNG, on "
+              "left/image_rect/compressed after remapping the base topic)", choices=IMAGE_TRANSPORTS),
     ParamSpec("output_qos_depth", 2, "history depth of the (reliable) output publishers", int_range=(1, 5)),
     ParamSpec("use_camera_info", True, "pair each image pair with the left and right camera_info of its stamp "
               "(nothing is published until they come); false: no camera_info, disparity with f = t = 0, no "

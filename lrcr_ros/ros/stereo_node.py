@@ -21,7 +21,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 from stereo_msgs.msg import DisparityImage
 
 from ..errors import InputError
@@ -213,11 +213,23 @@ class StereoNode(Node):
             events = SubscriptionEventCallbacks(
                 incompatible_qos=lambda status, slot=slot: self._incompatible_qos(slot, status))
             self.subscriptions_by_slot[slot] = self.create_subscription(
-                Image if slot in IMAGE_SLOTS else CameraInfo, INPUT_TOPICS[slot],
+                self._input_type(slot), self._input_topic(slot),
                 lambda msg, slot=slot: self._received(slot, msg), in_qos, event_callbacks=events,
                 qos_overriding_options=QoSOverridingOptions.with_default_policies())
             self.reliable_input[slot] = in_qos.reliability == qos.ReliabilityPolicy.RELIABLE
         self.create_timer(1.0, self._check_silence)
+
+    def _input_type(self, slot: str) -> Any:
+        if slot in INFO_SLOTS:
+            return CameraInfo
+        return CompressedImage if self.cfg["image_transport"] == "compressed" else Image
+
+    def _input_topic(self, slot: str) -> str:
+        """The slot's topic; a compressed image's is its base topic resolved (remappings applied to
+        ``left/image_rect``, as image_transport does) plus ``/compressed``."""
+        if slot in INFO_SLOTS or self.cfg["image_transport"] == "raw":
+            return INPUT_TOPICS[slot]
+        return self.resolve_topic_name(INPUT_TOPICS[slot]) + "/compressed"
 
     def _announce_ready(self) -> None:
         cfg, p, log = self.cfg, self.pipeline, self.get_logger()
