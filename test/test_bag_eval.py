@@ -116,3 +116,15 @@ def test_bag_without_ground_truth_reports_timings(setup: dict, tmp_path: Path) -
     assert report["frames"]["evaluated"] == 2 and report["frames"]["with_gt"] == 0
     assert report["overall"]["model"] is None and report["timings"]["model_total_ms"]["count"] == 2
     assert (tmp_path / "out" / "time_per_frame.png").exists()
+
+
+def test_a_png_compressed_bag_gives_the_raw_bags_numbers(setup: dict, tmp_path: Path) -> None:
+    """image_transport's compressed topics (lossless PNG) are found, decoded and scored like raw images."""
+    frames = list(synthetic_frames(N, 11, H, W, 16))
+    write_bag(frames, tmp_path / "raw", prefix="/robot/stereo")
+    write_bag(frames, tmp_path / "png", prefix="/robot/stereo", image_format="png")
+    raw = evaluate_bag(tmp_path / "raw", tmp_path / "raw_eval", model=str(setup["preset"]), progress=False)
+    png = evaluate_bag(tmp_path / "png", tmp_path / "png_eval", model=str(setup["preset"]), progress=False)
+    assert png["topics"]["left"] == "/robot/stereo/left/image_rect/compressed"
+    assert png["topics"]["left_info"] == "/robot/stereo/left/camera_info"
+    assert png["overall"]["model"] == raw["overall"]["model"] and png["frames"]["evaluated"] == N

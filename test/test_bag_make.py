@@ -216,3 +216,27 @@ def test_kitti_and_middlebury_folders(tmp_path: Path) -> None:
     disp, valid = M.decode_ground_truth(got["/gt/disparity"][0][1], M.DISPARITY)
     assert not valid[:5].any() and valid[5:].all() and np.all(disp[valid] == 20.0)  # 40 px at half size
     assert got["/gt/disparity"][0][1].max_disparity == pytest.approx(32.0)
+
+
+@pytest.mark.parametrize("fmt", ["png", "jpeg"])
+def test_compressed_image_format_writes_image_transport_topics(tmp_path: Path, fmt: str) -> None:
+    frames = synthetic_frames(2)
+    write_bag(frames, tmp_path / "bag", prefix="robot/stereo", image_format=fmt)
+    got = read_back(tmp_path / "bag")
+    types = got["__types__"]
+    assert types["/robot/stereo/left/image_rect/compressed"] == M.COMPRESSED_IMAGE
+    assert types["/robot/stereo/right/image_rect/compressed"] == M.COMPRESSED_IMAGE
+    assert "/robot/stereo/left/image_rect" not in types and types["/robot/stereo/left/camera_info"] == M.CAMERA_INFO
+    for (_, msg), frame in zip(got["/robot/stereo/left/image_rect/compressed"], frames):
+        assert msg.format == f"rgb8; {fmt} compressed bgr8"
+        decoded = decode_image_message(msg)
+        rgb = decoded.pixels[:, :, ::-1]
+        assert decoded.channel_order == "bgr"
+        if fmt == "png":
+            assert np.array_equal(rgb, frame.left)  # lossless
+        else:
+            assert np.abs(rgb.astype(int) - frame.left.astype(int)).mean() < 12  # noisy textures, JPEG q 95
+    with pytest.raises(InputError, match="--image-format must be one of raw, png, jpeg"):
+        write_bag(frames, tmp_path / "bad", image_format="webp")
+    with pytest.raises(InputError, match="JPEG holds 8-bit images only"):
+        M.compressed_image_message(np.zeros((4, 4), np.uint16), 0, "f", "jpeg")

@@ -145,3 +145,18 @@ def test_replay_of_the_jazzy_recorder_fixture_agrees_with_bag_eval(setup: dict, 
             assert a["model"][k] == pytest.approx(b["model"][k], abs=1e-6), (a["index"], k)
     out = recorded(tmp_path / "live" / "bag")
     assert [M.stamp_ns(m.header) for m in out["/stereo/disparity"]] == [p["stamp_ns"] for p in offline["per_frame"]]
+
+
+def test_a_compressed_bag_goes_to_the_node_over_its_compressed_transport(setup: dict, tmp_path: Path) -> None:
+    """CompressedImage topics are replayed as they are, to a node started with image_transport: compressed."""
+    bag = tmp_path / "png"
+    write_bag(synthetic_frames(2, 21, H, W, 16), bag, prefix="/robot/stereo", image_format="png")
+    live = replay_bag(bag, tmp_path / "live", model=str(setup["preset"]), lockstep=True, threads=1,
+                      progress=False, startup_timeout=120.0)
+    assert live["frames"]["answered"] == 2 and live["frames"]["dropped"] == []
+    offline = evaluate_bag(bag, tmp_path / "offline", model=str(setup["preset"]), progress=False)
+    for a, b in zip(live["per_frame"], offline["per_frame"], strict=True):
+        assert a["model"]["bad2"] == pytest.approx(b["model"]["bad2"], abs=1e-6)
+    params = (tmp_path / "live" / "stereo_node_params.yaml").read_text()
+    assert "image_transport: compressed" in params
+    assert "/robot/stereo/left/image_rect/compressed" in (tmp_path / "live" / "stereo_node.log").read_text()

@@ -64,7 +64,8 @@ def test_missing_default_topic_and_cli_message(tmp_path: Path, capsys: pytest.Ca
         w.write("/chatter", M.image_message(np.zeros((4, 4), np.uint8), T0, "x"), T0)
     assert run_command("bag_eval", ["--bag", str(tmp_path / "other"), "--output", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "no .../left/image_rect Image topic" in err and "/chatter" in err
+    assert len(err.splitlines()) == 1 and "/chatter" in err
+    assert "no .../left/image_rect Image (or .../left/image_rect/compressed CompressedImage) topic" in err
     assert not (tmp_path / "o").exists()
 
 
@@ -75,6 +76,30 @@ def test_wrong_message_type(bag: Path) -> None:
             resolve_topics(b, left="/gt/disparity", right="/right/image_rect")
         with pytest.raises(InputError, match="expected stereo_msgs/msg/DisparityImage or sensor_msgs/msg/Image"):
             resolve_topics(b, gt="left/camera_info")
+
+
+def test_compressed_topics_mixed_with_raw_and_an_undecodable_frame(tmp_path: Path, frames: list[SourceFrame]) -> None:
+    names = topic_names("", "png")
+    with BagWriter(tmp_path / "mixed") as w:
+        for i, frame in enumerate(frames[:2]):
+            stamp = T0 + i * 10**8
+            for topic, msg in frame_messages(frame, stamp, names, "png"):
+                if topic == "/left/image_rect/compressed" and i == 1:
+                    msg = M._t(M.COMPRESSED_IMAGE)(header=msg.header, format="png",
+                                                   data=np.frombuffer(b"truncated", np.uint8))
+                w.write(topic, msg, stamp)
+            w.write("/right/image_rect", M.image_message(frame.right, stamp, M.RIGHT_FRAME), stamp)
+    with open_bag(tmp_path / "mixed") as b:
+        topics = resolve_topics(b)  # the compressed left, its compressed sibling and the plain camera_infos
+        assert (topics.left, topics.right) == ("/left/image_rect/compressed", "/right/image_rect/compressed")
+        assert (topics.left_info, topics.right_info) == ("/left/camera_info", "/right/camera_info")
+        with pytest.raises(InputError, match="is sensor_msgs/msg/CompressedImage but /right/image_rect is "
+                                             "sensor_msgs/msg/Image: choose left and right topics of one transport"):
+            resolve_topics(b, right="/right/image_rect")
+        plan = plan_frames(b, topics)
+        good, bad = list(iter_frames(b, plan))
+    assert good.error is None and np.array_equal(good.left[:, :, ::-1], frames[0].left)
+    assert bad.error is not None and "is not a JPEG or PNG" in bad.error and "9 bytes" in bad.error
 
 
 # -- unreadable and cut-off bags --------------------------------------------------------------------------------

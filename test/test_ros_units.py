@@ -12,7 +12,7 @@ from lrcr_ros.errors import InputError
 from lrcr_ros.ros.diagnostics import NodeStats, Throttle, key_values, status_level
 from lrcr_ros.ros.disparity_fields import (StereoCalibration, disparity_range, invalid_value, mark_invalid,
                                            valid_window)
-from lrcr_ros.ros.image_codec import ImageError, decode_image
+from lrcr_ros.ros.image_codec import ImageError, decode_compressed_image, decode_image, decode_image_message
 from lrcr_ros.ros.stereo_node import silence_hint
 from lrcr_ros.ros.params import STATIC_PARAMS, ParamSpec, live_params
 from lrcr_ros.ros.sync import StereoSynchronizer
@@ -338,6 +338,34 @@ def test_image_errors_name_their_kind():
         with pytest.raises(ImageError) as info:
             decode_image(*args)
         assert info.value.kind == kind and isinstance(info.value, InputError)
+
+
+def test_compressed_images_decode_like_image_transport_writes_them():
+    import cv2
+    from sensor_msgs.msg import CompressedImage, Image
+
+    rng = np.random.default_rng(0)
+    bgr = rng.integers(0, 256, (6, 5, 3), dtype=np.uint8)
+    depth16 = rng.integers(0, 65536, (4, 7), dtype=np.uint16)
+    png = cv2.imencode(".png", bgr)[1].tobytes()
+    got = decode_compressed_image("rgb8; png compressed bgr8", png)
+    assert got.channel_order == "bgr" and np.array_equal(got.pixels, bgr)  # PNG: exact, stored as BGR
+    got16 = decode_compressed_image("mono16; png compressed mono16", cv2.imencode(".png", depth16)[1].tobytes())
+    assert got16.channel_order == "gray" and got16.pixels.dtype == np.uint16 and np.array_equal(got16.pixels, depth16)
+    yy, xx = np.mgrid[0:16, 0:24]
+    smooth = np.stack([xx * 10, yy * 15, xx * 5 + yy * 5], axis=2).astype(np.uint8)  # JPEG keeps smooth colour
+    jpeg = decode_compressed_image("jpeg", cv2.imencode(".jpg", smooth, [cv2.IMWRITE_JPEG_QUALITY, 95])[1].tobytes())
+    assert jpeg.pixels.shape == (16, 24, 3) and np.abs(jpeg.pixels.astype(int) - smooth).mean() < 3
+    for data, kind in ((b"", "zero_size"), (b"\x89PNG garbage", "undecodable")):
+        with pytest.raises(ImageError) as err:
+            decode_compressed_image("png", data)
+        assert err.value.kind == kind
+    msg = CompressedImage(format="png")
+    msg.data = png
+    assert np.array_equal(decode_image_message(msg).pixels, bgr)  # dispatch on the message type
+    raw = Image(height=6, width=5, encoding="bgr8", step=15)
+    raw.data = bgr.tobytes()
+    assert np.array_equal(decode_image_message(raw).pixels, bgr)
 
 
 def test_valid_window_views_and_disparity_range():

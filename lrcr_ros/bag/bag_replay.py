@@ -114,7 +114,7 @@ class Playback:
             if not self.alive():
                 return
             role = self.roles[topic]
-            msgtype = M.CAMERA_INFO if role.endswith("info") else M.IMAGE
+            msgtype = M.CAMERA_INFO if role.endswith("info") else self.bag.topics[topic]
             stamp = M.stamp_ns(M.deserialize(raw, msgtype).header)
             if stamp not in self.wanted[role] or role in sent.get(stamp, set()):
                 continue
@@ -243,7 +243,8 @@ def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 
             recorded = staged.work / "bag"
             node = None
             writer = BagWriter(recorded, storage)
-            replay = ReplayNode(namespace, writer)
+            compressed = bag.topics[topics.left] == M.COMPRESSED_IMAGE
+            replay = ReplayNode(namespace, writer, compressed=compressed)
             playback = Playback(replay, bag, plan, rate_scale, lockstep, output_timeout,
                                 alive=lambda: node is None or node.alive())
             try:
@@ -255,7 +256,7 @@ def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 
                                                              use_camera_info=bool(topics.left_info and
                                                                                   topics.right_info),
                                                              warm_up_size=plan.sizes.get(plan.stamps[0])
-                                                             if plan.stamps else None))
+                                                             if plan.stamps else None, compressed=compressed))
                     node = StereoNodeProcess(params, namespace, staged.work / "stereo_node.log", params_file)
                 ready_s = wait_for_node(replay, playback.input_roles, node, startup_timeout)
                 start = time.perf_counter()

@@ -26,6 +26,7 @@ from .staged_output import StagedOutput
 
 SOURCES = ("pairs", "sample", "synthetic", "kitti2015", "sceneflow", "middlebury2014")
 DEFAULT_START_TIME = 1_700_000_000.0  # a fixed epoch second, so the same command writes the same bag
+IMAGE_FORMATS = ("raw", "png", "jpeg")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -41,6 +42,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="scale images, ground truth and calibration by this factor (e.g. 0.25 for full-size "
                    "Middlebury, as scikit-image's Motorcycle); default 1")
     p.add_argument("--overwrite", action="store_true", help="replace --output if it exists")
+    p.add_argument("--image-format", default="raw", choices=IMAGE_FORMATS,
+                   help="raw: sensor_msgs/Image on left/image_rect; png or jpeg: sensor_msgs/CompressedImage on "
+                        "left/image_rect/compressed, as image_transport's compressed plugin records them")
     g = p.add_argument_group("pairs (--source pairs)")
     g.add_argument("--left-glob", help="left images, e.g. 'DIR/*_left.png' (matched to the right in sorted order)")
     g.add_argument("--right-glob", help="right images")
@@ -70,14 +74,18 @@ class BagSummary:
     storage: str
 
 
-def topic_names(prefix: str) -> dict[str, str]:
-    """Absolute topic names under a namespace prefix."""
+def topic_names(prefix: str, image_format: str = "raw") -> dict[str, str]:
+    """Absolute topic names under a namespace prefix; compressed images on ``<image topic>/compressed``."""
     ns = M.namespace(prefix)
-    return {role: f"{ns}/{name}" for role, name in M.STREAM_TOPICS.items()}
+    suffix = "" if image_format == "raw" else "/compressed"
+    return {role: f"{ns}/{name}" + (suffix if role in ("left", "right") else "")
+            for role, name in M.STREAM_TOPICS.items()}
 
 
-def frame_messages(frame: SourceFrame, stamp: int, names: dict[str, str]) -> Iterator[tuple[str, object]]:
-    """(topic, message) of one frame: both camera_infos, both images, and ground truth if there is some."""
+def frame_messages(frame: SourceFrame, stamp: int, names: dict[str, str], image_format: str = "raw"
+                   ) -> Iterator[tuple[str, object]]:
+    """(topic, message) of one frame: both camera_infos, both images (Image, or CompressedImage for
+    ``image_format`` png / jpeg), and ground truth if there is some."""
     left, right = M.as_publishable(frame.left), M.as_publishable(frame.right)
     if left.shape != right.shape or left.dtype != right.dtype:
         raise InputError(f"frame {frame.name or stamp}: left {left.shape} {left.dtype} and right {right.shape} "
@@ -86,8 +94,9 @@ def frame_messages(frame: SourceFrame, stamp: int, names: dict[str, str]) -> Ite
     camera = frame.camera.centred(h, w)
     yield names["left_info"], M.camera_info_message(camera, "left", h, w, stamp, M.LEFT_FRAME)
     yield names["right_info"], M.camera_info_message(camera, "right", h, w, stamp, M.RIGHT_FRAME)
-    yield names["left"], M.image_message(left, stamp, M.LEFT_FRAME)
-    yield names["right"], M.image_message(right, stamp, M.RIGHT_FRAME)
+    for role, pixels, frame_id in (("left", left, M.LEFT_FRAME), ("right", right, M.RIGHT_FRAME)):
+        yield names[role], (M.image_message(pixels, stamp, frame_id) if image_format == "raw"
+                            else M.compressed_image_message(pixels, stamp, frame_id, image_format))
     if frame.disparity is not None and frame.valid is not None:
         gt = np.asarray(frame.disparity, np.float32)
         if gt.shape != (h, w):
@@ -100,13 +109,15 @@ def frame_messages(frame: SourceFrame, stamp: int, names: dict[str, str]) -> Ite
 
 def write_bag(frames: Iterable[SourceFrame], output: str | Path, storage: str = "mcap", prefix: str = "",
               rate: float = 1.0, start_time: float = DEFAULT_START_TIME, max_frames: int | None = None,
-              overwrite: bool = False, progress: bool = False) -> BagSummary:
+              overwrite: bool = False, progress: bool = False, image_format: str = "raw") -> BagSummary:
     """Write frames into a new bag (built aside and moved into place whole)."""
+    if image_format not in IMAGE_FORMATS:
+        raise InputError(f"--image-format must be one of {', '.join(IMAGE_FORMATS)}, got {image_format!r}")
     if not rate > 0 or not math.isfinite(rate):
         raise InputError(f"--rate must be a positive number of frames per second, got {rate}")
     if max_frames is not None and max_frames < 1:
         raise InputError(f"--frames must be at least 1, got {max_frames}")
-    names = topic_names(prefix)
+    names = topic_names(prefix, image_format)
     start_ns = int(round(start_time * 1e9))
     period_ns = 1e9 / rate
     staged = StagedOutput(output, overwrite, "--output")
@@ -118,7 +129,7 @@ def write_bag(frames: Iterable[SourceFrame], output: str | Path, storage: str = 
                 if max_frames is not None and n >= max_frames:
                     break
                 stamp = start_ns + int(round(n * period_ns))
-                for topic, msg in frame_messages(frame, stamp, names):
+                for topic, msg in frame_messages(frame, stamp, names, image_format):
                     bag.write(topic, msg, stamp)
                     written[topic] = msg.__msgtype__  # type: ignore[attr-defined]
                 n += 1
@@ -166,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
     if args.resize != 1.0:
         frames = (scale_frame(f, args.resize) for f in frames)
     summary = write_bag(frames, args.output, args.storage, args.prefix, args.rate, args.start_time,
-                        args.frames, args.overwrite, progress=sys.stderr.isatty())
+                        args.frames, args.overwrite, progress=sys.stderr.isatty(), image_format=args.image_format)
     print(f"make_bag: wrote {summary.frames} frames ({summary.with_gt} with ground truth) to {summary.path} "
           f"[{summary.storage}]")
     for topic, msgtype in summary.topics.items():

@@ -26,6 +26,8 @@ from ..ros.outputs import DisparityOutput, ImageOutput, Output
 from ..ros.sync import stamp_to_ns
 
 IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"  # image_transport's "compressed": JPEG or PNG
+IMAGE_TYPES = (IMAGE, COMPRESSED_IMAGE)
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 DISPARITY = "stereo_msgs/msg/DisparityImage"
 
@@ -129,6 +131,26 @@ def image_message(pixels: np.ndarray, stamp: int, frame_id: str, encoding: str |
     h, w, step, data = encode_image(pixels, enc)
     return _t(IMAGE)(header=header(stamp, frame_id), height=h, width=w, encoding=enc, is_bigendian=0,
                      step=step, data=np.frombuffer(data, np.uint8))
+
+
+def compressed_image_message(pixels: np.ndarray, stamp: int, frame_id: str, fmt: str = "png") -> Any:
+    """sensor_msgs/CompressedImage as image_transport's compressed plugin writes it: colour stored as BGR
+    (``pixels`` are RGB), ``format`` like "rgb8; png compressed bgr8"; ``fmt`` png (lossless) or jpeg."""
+    import cv2
+
+    arr = as_publishable(pixels)
+    enc = image_encoding_for(arr)
+    if fmt not in ("png", "jpeg"):
+        raise InputError(f"compressed image format must be png or jpeg, got {fmt!r}")
+    if fmt == "jpeg" and arr.dtype != np.uint8:
+        raise InputError(f"JPEG holds 8-bit images only; this one is {enc}: use png")
+    colour = arr.ndim == 3
+    ok, buf = cv2.imencode(".png" if fmt == "png" else ".jpg", arr[:, :, ::-1] if colour else arr)
+    if not ok:
+        raise InputError(f"OpenCV could not encode a {enc} image as {fmt}")
+    stored = "bgr8" if colour else enc
+    return _t(COMPRESSED_IMAGE)(header=header(stamp, frame_id), format=f"{enc}; {fmt} compressed {stored}",
+                                data=np.frombuffer(buf.tobytes(), np.uint8))
 
 
 @dataclass(frozen=True)

@@ -50,11 +50,13 @@ class ReplayNode:
     """Publishers for the four inputs under ``namespace``, raw subscriptions to the node's outputs."""
 
     def __init__(self, namespace: str, writer: BagWriter | None, domain_id: int | None = None,
-                 output_depth: int = 50) -> None:
+                 output_depth: int = 50, compressed: bool = False) -> None:
+        """``compressed``: the images are CompressedImage, published on ``left/image_rect/compressed`` (the
+        node subscribes there with ``image_transport: compressed``)."""
         import rclpy
         import rclpy.qos as qos
         from rclpy.executors import SingleThreadedExecutor
-        from sensor_msgs.msg import CameraInfo, Image
+        from sensor_msgs.msg import CameraInfo, CompressedImage, Image
         from stereo_msgs.msg import DisparityImage
 
         self.namespace = M.namespace(namespace)
@@ -67,9 +69,11 @@ class ReplayNode:
         self.node = rclpy.create_node("lrcr_bag_replay", context=self.context)
         pub_qos = qos.QoSProfile(depth=10, reliability=qos.ReliabilityPolicy.RELIABLE,
                                  history=qos.HistoryPolicy.KEEP_LAST)
-        types = {"left": Image, "right": Image, "left_info": CameraInfo, "right_info": CameraInfo}
-        self.pubs = {role: self.node.create_publisher(types[role], self.topic(INPUT_NAMES[role]), pub_qos)
-                     for role in INPUT_ROLES}
+        image, suffix = (CompressedImage, "/compressed") if compressed else (Image, "")
+        types = {"left": image, "right": image, "left_info": CameraInfo, "right_info": CameraInfo}
+        self.pubs = {role: self.node.create_publisher(
+            types[role], self.topic(INPUT_NAMES[role] + ("" if role.endswith("info") else suffix)), pub_qos)
+            for role in INPUT_ROLES}
         self.writer = writer
         self.received = Received()
         self.cond = threading.Condition()
@@ -150,11 +154,14 @@ class ReplayNode:
 # -- the stereo_node it replays into ----------------------------------------------------------------------
 def replay_params(model: str, steps: int | None, threads: int | None, device: str, right: bool = True,
                   depth: bool = True, queue_size: int = 10, max_disparity: int | None = None,
-                  use_camera_info: bool = True, warm_up_size: tuple[int, int] | None = None) -> dict[str, Any]:
+                  use_camera_info: bool = True, warm_up_size: tuple[int, int] | None = None,
+                  compressed: bool = False) -> dict[str, Any]:
     """Node parameters for a replay: reliable inputs (no message lost on the way in), all image outputs;
     ``use_camera_info`` false for a bag without camera_info (the node then publishes f = t = 0);
-    ``warm_up_size`` (height, width): the bag's first frame, so that frame is as fast as the next."""
+    ``warm_up_size`` (height, width): the bag's first frame, so that frame is as fast as the next;
+    ``compressed``: the bag's images are CompressedImage (``image_transport: compressed``)."""
     params: dict[str, Any] = {"model": model, "device": device, "input_qos": "reliable",
+                              "image_transport": "compressed" if compressed else "raw",
                               "queue_size": int(queue_size), "use_camera_info": bool(use_camera_info),
                               "publish": {"attention": True, "right": bool(right), "depth": bool(depth),
                                           "points2": False}}

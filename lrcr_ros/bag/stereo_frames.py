@@ -71,6 +71,21 @@ def _sibling(topic: str, old: str, new: str) -> str | None:
     return topic[: -len(old)] + new if topic.endswith(old) else None
 
 
+def _right_sibling(left: str) -> str | None:
+    """``.../left/image_rect`` -> ``.../right/image_rect`` (also image_raw, and their ``/compressed``)."""
+    for old, new in (("left/image_rect", "right/image_rect"), ("left/image_raw", "right/image_raw")):
+        for suffix in ("", "/compressed"):
+            right = _sibling(left, old + suffix, new + suffix)
+            if right is not None:
+                return right
+    return None
+
+
+def _transport_base(topic: str) -> str:
+    """The image topic an image_transport topic belongs to: ``.../image_rect/compressed`` -> ``.../image_rect``."""
+    return topic[: -len("/compressed")] if topic.endswith("/compressed") else topic
+
+
 def resolve_topics(bag: BagSource, left: str | None = None, right: str | None = None, gt: str | None = None,
                    left_info: str | None = None, right_info: str | None = None) -> Topics:
     """Chosen topics, defaults found in the bag (``.../left/image_rect`` and its siblings); each missing or
@@ -80,24 +95,31 @@ def resolve_topics(bag: BagSource, left: str | None = None, right: str | None = 
     left_info, right_info = _absolute(left_info), _absolute(right_info)
     if left is None:
         candidates = [t for t, m in topics.items() if t.endswith("left/image_rect") and m == M.IMAGE]
+        if not candidates:  # only image_transport's compressed copy was recorded
+            candidates = [t for t, m in topics.items()
+                          if t.endswith("left/image_rect/compressed") and m == M.COMPRESSED_IMAGE]
         if not candidates:
-            raise InputError(f"bag {bag.path} has no .../left/image_rect Image topic; choose one with --left-topic "
-                             f"(its topics: {bag.describe_topics()})")
+            raise InputError(f"bag {bag.path} has no .../left/image_rect Image (or .../left/image_rect/compressed "
+                             f"CompressedImage) topic; choose one with --left-topic (its topics: "
+                             f"{bag.describe_topics()})")
         if len(candidates) > 1:
             raise InputError(f"bag {bag.path} has several left image topics ({', '.join(candidates)}); choose one "
                              "with --left-topic")
         left = candidates[0]
     if right is None:
-        right = _sibling(left, "left/image_rect", "right/image_rect") or _sibling(left, "left/image_raw",
-                                                                                  "right/image_raw")
+        right = _right_sibling(left)
         if right is None:
             raise InputError(f"cannot guess the right topic of {left}; choose one with --right-topic")
     if left == right:
         raise InputError(f"--left-topic and --right-topic are both {left}: the left and right images must come "
                          "from two topics; give the right camera's with --right-topic")
-    _require(bag, left, (M.IMAGE,), "--left-topic")
-    _require(bag, right, (M.IMAGE,), "--right-topic")
-    ns = left[: -len("/left/image_rect")] if left.endswith("/left/image_rect") else ""
+    _require(bag, left, M.IMAGE_TYPES, "--left-topic")
+    _require(bag, right, M.IMAGE_TYPES, "--right-topic")
+    if topics[left] != topics[right]:
+        raise InputError(f"{left} is {topics[left]} but {right} is {topics[right]}: choose left and right topics of "
+                         "one transport (both raw or both compressed)")
+    base = _transport_base(left)
+    ns = base[: -len("/left/image_rect")] if base.endswith("/left/image_rect") else ""
     if gt is None:
         gt = f"{ns}/gt/disparity" if f"{ns}/gt/disparity" in topics else None
     if gt is not None:
@@ -108,7 +130,8 @@ def resolve_topics(bag: BagSource, left: str | None = None, right: str | None = 
             _require(bag, given, (M.CAMERA_INFO,), flag)
             infos.append(given)
             continue
-        guess = image.rsplit("/", 1)[0] + "/camera_info" if "/" in image.strip("/") else None
+        base = _transport_base(image)
+        guess = base.rsplit("/", 1)[0] + "/camera_info" if "/" in base.strip("/") else None
         infos.append(guess if guess in topics and topics[guess] == M.CAMERA_INFO else None)
     return Topics(left, right, infos[0], infos[1], gt, ns)
 
@@ -154,7 +177,15 @@ class FramePlan:
 
 
 def _header_and_size(raw: bytes, msgtype: str) -> tuple[int, int, int]:
+    """(stamp, height, width); a CompressedImage is decoded for its size (one that does not decode is 0 x 0,
+    and its frame fails in pass 2 with the decoder's message)."""
     msg = M.deserialize(raw, msgtype)
+    if msgtype == M.COMPRESSED_IMAGE:
+        try:
+            h, w = decode_image_message(msg).pixels.shape[:2]
+        except InputError:
+            h = w = 0
+        return M.stamp_ns(msg.header), int(h), int(w)
     image = msg.image if msgtype == M.DISPARITY else msg
     return M.stamp_ns(msg.header), int(image.height), int(image.width)
 
@@ -163,7 +194,7 @@ def plan_frames(bag: BagSource, topics: Topics, max_frames: int | None = None) -
     """Pass 1: pair left and right images by exact header stamp, attach ground truth (exact stamp) and
     camera_info (exact stamp, else the latest one before, else the first), check ground-truth sizes."""
     roles = {topics.left: "left", topics.right: "right"}
-    types = {topics.left: M.IMAGE, topics.right: M.IMAGE}
+    types = {topics.left: bag.topics[topics.left], topics.right: bag.topics[topics.right]}
     for name, role, msgtype in ((topics.gt, "gt", None), (topics.left_info, "left_info", M.CAMERA_INFO),
                                 (topics.right_info, "right_info", M.CAMERA_INFO)):
         if name is not None:
@@ -198,7 +229,7 @@ def plan_frames(bag: BagSource, topics: Topics, max_frames: int | None = None) -
     plan.sizes = {s: left[s] for s in paired}
     for stamp in paired:
         if stamp in seen["gt"]:
-            if seen["gt"][stamp] != left[stamp]:
+            if seen["gt"][stamp] != left[stamp] and left[stamp] != (0, 0):  # (0, 0): not decodable
                 gh, gw = seen["gt"][stamp]
                 h, w = left[stamp]
                 raise InputError(f"ground truth on {topics.gt} at stamp {M.stamp_text(stamp)} is {gw}x{gh} but the "
@@ -276,7 +307,7 @@ def iter_frames(bag: BagSource, plan: FramePlan) -> Iterator[Frame]:
     done: set[int] = set()
     for topic, _log_time, raw in bag.messages(set(roles)):
         role = roles[topic]
-        msgtype = gt_type if role == "gt" else (M.CAMERA_INFO if role.endswith("info") else M.IMAGE)
+        msgtype = gt_type if role == "gt" else (M.CAMERA_INFO if role.endswith("info") else bag.topics[topic])
         msg = M.deserialize(raw, msgtype)
         stamp = M.stamp_ns(msg.header)
         if role.endswith("info"):
