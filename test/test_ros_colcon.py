@@ -71,6 +71,9 @@ def test_installed_stereo_node_answers_a_pair(workspace, installed_env, tmp_path
         msg = tester.reply_to(tester.send(pair, 300), timeout=60)
         assert_disparity_reply(msg, pipe(*pair, channel_order="rgb").disparity)
         assert node.alive()
+        profile = workspace / "lrcr_ros/share/lrcr_ros/config/dds/fastdds_large_images.xml"
+        if not any(k in installed_env for k in ("FASTRTPS_DEFAULT_PROFILES_FILE", "LRCR_ROS_FASTDDS_PROFILE")):
+            assert f"transport: Fast DDS profile {profile.resolve()}" in node.log()  # the installed copy
 
 
 def test_ros2_run_stereo_node_answers_a_pair_and_stops_on_ctrl_c(workspace, tmp_path, tiny, pipe):
