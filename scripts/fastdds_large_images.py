@@ -31,6 +31,7 @@ def main() -> int:
     ap.add_argument("--node", choices=("auto", "off"), default="auto")
     ap.add_argument("--wait", type=float, default=5.0, help="seconds to wait for each pair's disparity")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--attention", action="store_true", help="the node also publishes attention (32FC1)")
     ap.add_argument("--domain-id", type=int, default=88)
     args = ap.parse_args()
     width, height = (int(v) for v in args.size.lower().split("x"))
@@ -49,8 +50,8 @@ def main() -> int:
     namespace = f"/lrcr_dds_check_{os.getpid()}"
     probe = _Probe(namespace, args.domain_id, reliable_inputs=reliable)  # applies the publisher's profile
     cmd = [sys.executable, "-m", "lrcr_ros", "stereo_node", "--ros-args", "-r", f"__ns:={namespace}",
-           "-p", f"model:={args.model}", "-p", f"threads:={args.threads}", "-p", "publish.attention:=false",
-           "-p", f"input_qos:={'reliable' if reliable else 'sensor_data'}", "-p", f"warm_up_size:={args.size}"]
+           "-p", f"model:={args.model}", "-p", f"threads:={args.threads}", "-p", f"publish.attention:={str(args.attention).lower()}",
+           "-p", f"input_qos:={'reliable' if reliable else 'sensor_data'}", "-p", "diagnostics_period:=0.1", "-p", f"warm_up_size:={args.size}"]
     log = tempfile.TemporaryFile("w+")
     node = subprocess.Popen(cmd, env=node_env, stdout=log, stderr=subprocess.STDOUT, text=True)
     try:
@@ -63,10 +64,13 @@ def main() -> int:
             time.sleep(0.05)
         left, right = benchmark_pair(width, height)
         latencies: list[float | None] = []
+        node_ms: list[float | None] = []
         for sec in range(1, args.pairs + 1):
             sent = probe.send(_stereo_messages(left, right, sec))
             got = probe.wait_answer(sec, args.wait)
             latencies.append(None if got is None else round((got - sent) * 1000.0))
+            own = probe.node_latency_of(len([v for v in latencies if v is not None]), timeout=2.0) if got else None
+            node_ms.append(None if own is None else round(own))
         time.sleep(1.5)  # the node checks for lost inputs once a second
         log.seek(0)
         lines = log.read().splitlines()
@@ -75,7 +79,7 @@ def main() -> int:
         answered = [v for v in latencies if v is not None]
         print(json.dumps({"model": args.model, "size": args.size, "qos": args.qos, "publisher": args.publisher,
                           "node": args.node, "node_transport": transport[:1], "answered": len(answered),
-                          "pairs": args.pairs, "ms": latencies,
+                          "pairs": args.pairs, "ms": latencies, "node_ms": node_ms,
                           "late_over_1s": sum(v > 1000 for v in answered),
                           "node_warnings_naming_the_segment": len(warned), "first_warning": warned[:1]}))
         return 0

@@ -13,9 +13,11 @@
   stereo_node applies it to itself unless one of FASTRTPS_DEFAULT_PROFILES_FILE, FASTDDS_DEFAULT_PROFILES_FILE,
   FASTDDS_BUILTIN_TRANSPORTS is set, or LRCR_ROS_FASTDDS_PROFILE=off.
 
-  16 MB holds a 1280x720 rgb8 pair (5.5 MB) and the node's outputs for it. Each process that loads the profile
-  uses up to 16 MB of /dev/shm (a Docker container's is 64 MB unless started with a larger shm-size). For
-  1920x1080 (6.2 MB an image) raise segment_size to 33554432.
+  16 MB holds a 1280x720 rgb8 pair (5.5 MB) and the node's outputs for it several times over. At 1920x1080
+  (6.2 MB an image, 16.6 MB of disparity and attention) it carried every pair and answer in a test of one pair
+  at a time; for faster streams of such images, raise segment_size (33554432 is 32 MB). Each process that loads
+  the profile uses up to 16 MB of /dev/shm: a Docker container has 64 MB there unless started with a larger
+  shm-size.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
