@@ -17,6 +17,7 @@
     input_qos: sensor_data      # sensor_data (best effort, matches any publisher) or reliable
     image_transport: raw        # raw (sensor_msgs/Image) or compressed (CompressedImage on <image topic>/compressed)
     use_camera_info: true       # each pair waits for the camera_infos of its stamp; false: f = t = 0, no depth
+    rectify: false              # true: subscribe left/image_raw, right/image_raw and rectify them by camera_info
     approximate_sync: false     # false: left/right/camera_info stamps must be equal
     approximate_sync_tolerance_seconds: 0.01
     queue_size: 5               # messages kept per input while waiting for partners

@@ -274,3 +274,57 @@ def test_compressed_transport_subscribes_the_remapped_base_plus_compressed_and_d
         snap = node.stats.snapshot()
         assert len(node.pub_disparity.messages) == 1 and snap.errors["undecodable"] == 1
         assert "png" in snap.last_error and "12 bytes" in snap.last_error
+
+
+def distorted_copy(rect: np.ndarray, k: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """What a camera with intrinsics ``k`` and distortion ``d`` records of the rectified image ``rect``."""
+    h, w = rect.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    pts = np.stack([xs.ravel(), ys.ravel()], axis=1).reshape(-1, 1, 2)
+    und = cv2.undistortPoints(pts, k, d, P=k)
+    return cv2.remap(rect, und[:, 0, 0].reshape(h, w), und[:, 0, 1].reshape(h, w), cv2.INTER_LINEAR)
+
+
+def test_rectify_subscribes_image_raw_and_matches_the_rectified_pair(context, tiny, pair):
+    from lrcr_ros.pipeline import StereoPipeline
+
+    k = np.array([[150.0, 0.0, (W - 1) / 2], [0.0, 150.0, (H - 1) / 2], [0.0, 0.0, 1.0]])
+    d = np.array([-0.3, 0.08, 0.0, 0.0, 0.0])
+    raw = [distorted_copy(img, k, d) for img in pair]
+    st = stamp(40)
+    infos = camera_infos(st, W, H, f=150.0)
+    for info in infos:  # the pair itself is the rectified view: K = P[:, :3], R = I, this distortion
+        info.k, info.d = k.ravel().tolist(), d.tolist()
+        info.r = np.eye(3).ravel().tolist()
+    want = StereoPipeline.from_model(str(tiny), threads=1)(*pair, channel_order="rgb", right_view=False).disparity
+    inner = (slice(8, H - 8), slice(24, W - 8))
+
+    def agreement(disparity: np.ndarray) -> float:
+        return float(np.mean(np.abs(disparity[inner] - want[inner]) <= 1.0))
+
+    results = {}
+    for rectify in (True, False):
+        with node_with(context, model=str(tiny), threads=1, rectify=rectify) as node:
+            subs = node.subscriptions_by_slot
+            topic = "/left/image_raw" if rectify else "/left/image_rect"
+            assert subs["left_image"].topic_name == topic and subs["left_info"].topic_name == "/left/camera_info"
+            node._received("left_info", infos[0])
+            node._received("right_info", infos[1])
+            node._received("left_image", image_msg(raw[0], "rgb8", st, FRAME_LEFT))
+            node._received("right_image", image_msg(raw[1], "rgb8", st, FRAME_RIGHT))
+            wait_idle(node)
+            (msg,) = node.pub_disparity.messages
+            results[rectify] = agreement(disparity_array(msg))
+    assert results[True] > 0.85 and results[True] > results[False] + 0.05, results
+
+
+def test_rectify_without_camera_info_is_refused_at_start(context, tiny):
+    from rclpy.parameter import Parameter
+
+    from lrcr_ros.errors import InputError
+    from lrcr_ros.ros.stereo_node import StereoNode
+
+    with pytest.raises(InputError, match="rectify:=true needs the camera_infos"):
+        StereoNode(context=context, parameter_overrides=[Parameter("model", value=str(tiny)),
+                                                          Parameter("rectify", value=True),
+                                                          Parameter("use_camera_info", value=False)])

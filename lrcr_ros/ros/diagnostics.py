@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 
 # error kinds counted under ``errors.<kind>`` (the image_codec kinds plus the node's own)
 ERROR_KINDS = ("unsupported_encoding", "zero_size", "step_too_small", "data_too_short", "non_finite", "undecodable",
-               "size_mismatch", "invalid_image", "inference", "camera_info_mismatch", "no_calibration")
+               "size_mismatch", "invalid_image", "inference", "camera_info_mismatch", "no_calibration",
+               "rectification")
 
 
 @dataclass

@@ -64,6 +64,9 @@ STATIC_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("use_camera_info", True, "pair each image pair with the left and right camera_info of its stamp "
               "(nothing is published until they come); false: no camera_info, disparity with f = t = 0, no "
               "depth or points2"),
+    ParamSpec("rectify", False, "rectify the images with their camera_info (K, D, R, P; plumb_bob, "
+              "rational_polynomial or equidistant) before matching, as image_proc does; the image inputs are then "
+              "left/image_raw and right/image_raw"),
     ParamSpec("approximate_sync", False, "pair inputs whose stamps differ by up to "
               "approximate_sync_tolerance_seconds instead of requiring equal stamps"),
     ParamSpec("approximate_sync_tolerance_seconds", 0.01, "largest stamp difference of an approximate set "

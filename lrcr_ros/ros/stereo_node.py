@@ -34,11 +34,13 @@ from .image_codec import DecodedImage, ImageError, decode_image_message
 from .node import NODE_NAME
 from .outputs import FrameIds, OutputSelection, PipelineFacts, build_outputs
 from .params import STATIC_PARAMS, declare, live_params, parse_size
+from .rectify import Rectifier
 from .sync import StereoSynchronizer, stamp_to_ns
 from .worker import LatestWorker
 
 INPUT_TOPICS = {"left_image": "left/image_rect", "right_image": "right/image_rect",
                 "left_info": "left/camera_info", "right_info": "right/camera_info"}
+RAW_IMAGE_TOPICS = {"left_image": "left/image_raw", "right_image": "right/image_raw"}  # with rectify: true
 IMAGE_SLOTS = ("left_image", "right_image")
 INFO_SLOTS = ("left_info", "right_info")
 
@@ -118,6 +120,10 @@ class StereoNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self.cfg = declare(self, STATIC_PARAMS)
+        if self.cfg["rectify"] and not self.cfg["use_camera_info"]:
+            raise InputError("rectify:=true needs the camera_infos it rectifies with: set use_camera_info:=true "
+                             "(or rectify:=false for images that are rectified already)")
+        self.rectifier = Rectifier() if self.cfg["rectify"] else None
         self.stats = NodeStats()
         self.throttle = Throttle(period_s=5.0)
         self._silence_throttle = Throttle(period_s=float(self.cfg["silent_input_timeout"]))
@@ -225,11 +231,14 @@ class StereoNode(Node):
         return CompressedImage if self.cfg["image_transport"] == "compressed" else Image
 
     def _input_topic(self, slot: str) -> str:
-        """The slot's topic; a compressed image's is its base topic resolved (remappings applied to
-        ``left/image_rect``, as image_transport does) plus ``/compressed``."""
-        if slot in INFO_SLOTS or self.cfg["image_transport"] == "raw":
+        """The slot's topic (``left/image_raw`` with ``rectify``); a compressed image's is its base topic
+        resolved (remappings applied to ``left/image_rect``, as image_transport does) plus ``/compressed``."""
+        if slot in INFO_SLOTS:
             return INPUT_TOPICS[slot]
-        return self.resolve_topic_name(INPUT_TOPICS[slot]) + "/compressed"
+        base = RAW_IMAGE_TOPICS[slot] if self.rectifier is not None else INPUT_TOPICS[slot]
+        if self.cfg["image_transport"] == "raw":
+            return base
+        return self.resolve_topic_name(base) + "/compressed"
 
     def _announce_ready(self) -> None:
         cfg, p, log = self.cfg, self.pipeline, self.get_logger()
@@ -417,6 +426,13 @@ class StereoNode(Node):
         calib = self._calibration(pair, *left.pixels.shape[:2])
         if calib is None:
             return
+        if self.rectifier is not None:
+            try:
+                left = DecodedImage(self.rectifier("left", left.pixels, pair.left_info), left.channel_order)
+                right = DecodedImage(self.rectifier("right", right.pixels, pair.right_info), right.channel_order)
+            except InputError as exc:
+                self._bad_input("rectification", f"cannot rectify: {exc}")
+                return
         assert self.pipeline is not None
         try:
             result = self.pipeline(left.pixels, right.pixels, channel_order=left.channel_order,
