@@ -52,13 +52,15 @@ def model_info(pipe: Any, fields: Any) -> dict[str, Any]:
 def evaluate_bag(bag_path: str | Path, output: str | Path, *, model: str = "default", steps: int | None = None,
                  max_disparity: int | None = None, frames: int | None = None, figure_frames: str | None = None,
                  sgbm: bool = True, device: str = "cpu", threads: int | None = None, storage: str = "mcap",
-                 overwrite: bool = False, progress: bool = True, **topics_given: str | None) -> dict[str, Any]:
-    """Run bag_eval; returns the report (also written to ``output``)."""
+                 overwrite: bool = False, progress: bool = True, rectify: bool = False,
+                 **topics_given: str | None) -> dict[str, Any]:
+    """Run bag_eval; returns the report (also written to ``output``). ``rectify``: the images are raw and are
+    rectified by their camera_info first."""
     from ..pipeline import StereoPipeline
 
     staged = StagedOutput(output, overwrite, "--output")
     with staged:
-        bag, topics, plan = open_stream(bag_path, frames, **topics_given)
+        bag, topics, plan = open_stream(bag_path, frames, rectify, **topics_given)
         with bag:
             pipe = StereoPipeline.from_model(model, device=device, max_disparity=max_disparity, steps=steps,
                                              threads=threads)

@@ -225,9 +225,10 @@ def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 
                device: str = "cpu",
                params_file: str | None = None, frames: int | None = None, figure_frames: str | None = None,
                sgbm: bool = True, startup_timeout: float = 180.0, output_timeout: float = 120.0,
-               storage: str = "mcap", overwrite: bool = False, progress: bool = True,
+               storage: str = "mcap", overwrite: bool = False, progress: bool = True, rectify: bool = False,
                **topics_given: str | None) -> dict[str, Any]:
-    """Run bag_replay; returns the report (also written to ``output``)."""
+    """Run bag_replay; returns the report (also written to ``output``). ``rectify``: the images are raw; the
+    node rectifies them (``rectify: true``) and the scoring uses the same rectified frames."""
     if not rate_scale > 0:
         raise InputError(f"--rate-scale must be positive, got {rate_scale}")
     if params_file and not Path(params_file).is_file():
@@ -236,7 +237,7 @@ def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 
         raise InputError(f"--model {model}: no such file")
     staged = StagedOutput(output, overwrite, "--output")
     with staged:
-        bag, topics, plan = open_stream(bag_path, frames, **topics_given)
+        bag, topics, plan = open_stream(bag_path, frames, rectify, **topics_given)
         with bag:
             namespace = M.namespace(node_namespace if node_namespace is not None else topics.namespace)
             staged.work.mkdir(parents=True)
@@ -244,7 +245,7 @@ def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 
             node = None
             writer = BagWriter(recorded, storage)
             compressed = bag.topics[topics.left] == M.COMPRESSED_IMAGE
-            replay = ReplayNode(namespace, writer, compressed=compressed)
+            replay = ReplayNode(namespace, writer, compressed=compressed, raw_images=plan.rectify)
             playback = Playback(replay, bag, plan, rate_scale, lockstep, output_timeout,
                                 alive=lambda: node is None or node.alive())
             try:
@@ -256,7 +257,8 @@ def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 
                                                              use_camera_info=bool(topics.left_info and
                                                                                   topics.right_info),
                                                              warm_up_size=plan.sizes.get(plan.stamps[0])
-                                                             if plan.stamps else None, compressed=compressed))
+                                                             if plan.stamps else None, compressed=compressed,
+                                                             rectify=plan.rectify))
                     node = StereoNodeProcess(params, namespace, staged.work / "stereo_node.log", params_file)
                 ready_s = wait_for_node(replay, playback.input_roles, node, startup_timeout)
                 start = time.perf_counter()

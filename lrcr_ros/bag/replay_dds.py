@@ -50,9 +50,10 @@ class ReplayNode:
     """Publishers for the four inputs under ``namespace``, raw subscriptions to the node's outputs."""
 
     def __init__(self, namespace: str, writer: BagWriter | None, domain_id: int | None = None,
-                 output_depth: int = 50, compressed: bool = False) -> None:
+                 output_depth: int = 50, compressed: bool = False, raw_images: bool = False) -> None:
         """``compressed``: the images are CompressedImage, published on ``left/image_rect/compressed`` (the
-        node subscribes there with ``image_transport: compressed``)."""
+        node subscribes there with ``image_transport: compressed``); ``raw_images``: unrectified, published on
+        ``left/image_raw`` (the node rectifies them with ``rectify: true``)."""
         import rclpy
         import rclpy.qos as qos
         from rclpy.executors import SingleThreadedExecutor
@@ -71,9 +72,10 @@ class ReplayNode:
                                  history=qos.HistoryPolicy.KEEP_LAST)
         image, suffix = (CompressedImage, "/compressed") if compressed else (Image, "")
         types = {"left": image, "right": image, "left_info": CameraInfo, "right_info": CameraInfo}
-        self.pubs = {role: self.node.create_publisher(
-            types[role], self.topic(INPUT_NAMES[role] + ("" if role.endswith("info") else suffix)), pub_qos)
-            for role in INPUT_ROLES}
+        names = {role: (name.replace("image_rect", "image_raw") if raw_images else name) + suffix
+                 if role in ("left", "right") else name for role, name in INPUT_NAMES.items()}
+        self.pubs = {role: self.node.create_publisher(types[role], self.topic(names[role]), pub_qos)
+                     for role in INPUT_ROLES}
         self.writer = writer
         self.received = Received()
         self.cond = threading.Condition()
@@ -155,13 +157,14 @@ class ReplayNode:
 def replay_params(model: str, steps: int | None, threads: int | None, device: str, right: bool = True,
                   depth: bool = True, queue_size: int = 10, max_disparity: int | None = None,
                   use_camera_info: bool = True, warm_up_size: tuple[int, int] | None = None,
-                  compressed: bool = False) -> dict[str, Any]:
+                  compressed: bool = False, rectify: bool = False) -> dict[str, Any]:
     """Node parameters for a replay: reliable inputs (no message lost on the way in), all image outputs;
     ``use_camera_info`` false for a bag without camera_info (the node then publishes f = t = 0);
     ``warm_up_size`` (height, width): the bag's first frame, so that frame is as fast as the next;
-    ``compressed``: the bag's images are CompressedImage (``image_transport: compressed``)."""
+    ``compressed``: the bag's images are CompressedImage (``image_transport: compressed``); ``rectify``: they
+    are raw, for the node to rectify (``rectify: true``, inputs on ``left/image_raw``)."""
     params: dict[str, Any] = {"model": model, "device": device, "input_qos": "reliable",
-                              "image_transport": "compressed" if compressed else "raw",
+                              "image_transport": "compressed" if compressed else "raw", "rectify": bool(rectify),
                               "queue_size": int(queue_size), "use_camera_info": bool(use_camera_info),
                               "publish": {"attention": True, "right": bool(right), "depth": bool(depth),
                                           "points2": False}}

@@ -19,6 +19,7 @@ import numpy as np
 from ..errors import InputError
 from ..ros.disparity_fields import StereoCalibration, calibration_for_images
 from ..ros.image_codec import decode_image_message
+from ..ros.rectify import Rectifier
 from . import messages as M
 from .bag_reader import BagSource, open_bag
 
@@ -52,12 +53,15 @@ def add_topic_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gt-topic", help="ground truth DisparityImage (default: .../gt/disparity if present)")
     p.add_argument("--left-info-topic", help="left camera_info (default: .../left/camera_info if present)")
     p.add_argument("--right-info-topic", help="right camera_info (default: .../right/camera_info if present)")
+    p.add_argument("--rectify", action="store_true",
+                   help="the images are raw (e.g. .../left/image_raw): rectify each pair by its camera_info (K, D, "
+                        "R, P) first, as image_proc does")
 
 
 def topic_args(args: argparse.Namespace) -> dict[str, str | None]:
     """The parsed topic options as :func:`resolve_topics` takes them."""
     return {"left": args.left_topic, "right": args.right_topic, "gt": args.gt_topic,
-            "left_info": args.left_info_topic, "right_info": args.right_info_topic}
+            "left_info": args.left_info_topic, "right_info": args.right_info_topic, "rectify": args.rectify}
 
 
 def _absolute(topic: str | None) -> str | None:
@@ -165,6 +169,7 @@ class FramePlan:
     left_count: int = 0
     right_count: int = 0
     not_taken: int = 0
+    rectify: bool = False  # the images are raw: each frame is rectified by its camera_info in pass 2
     log_times: dict[int, int] = field(default_factory=dict)
 
     def summary(self) -> dict[str, Any]:
@@ -248,15 +253,20 @@ def _latest_at(sorted_stamps: list[int], stamp: int) -> int:
     return sorted_stamps[i - 1] if i else sorted_stamps[0]
 
 
-def open_stream(bag_path: str | Path, frames: int | None, **topic_args: str | None
+def open_stream(bag_path: str | Path, frames: int | None, rectify: bool = False, **topic_args: str | None
                 ) -> tuple[BagSource, Topics, FramePlan]:
-    """Open a bag, choose its topics and plan its frames; :class:`InputError` when there is nothing to run."""
+    """Open a bag, choose its topics and plan its frames (``rectify``: raw images, rectified by their
+    camera_info in pass 2); :class:`InputError` when there is nothing to run."""
     if frames is not None and frames < 1:
         raise InputError(f"--frames must be at least 1, got {frames}")
     bag = open_bag(bag_path)
     try:
         topics = resolve_topics(bag, **topic_args)
+        if rectify and not (topics.left_info and topics.right_info):
+            raise InputError(f"--rectify needs the left and right camera_info of {topics.left} and {topics.right}; "
+                             "none was found beside them: choose them with --left-info-topic / --right-info-topic")
         plan = plan_frames(bag, topics, frames)
+        plan.rectify = rectify
     except BaseException:
         bag.close()
         raise
@@ -302,6 +312,7 @@ def iter_frames(bag: BagSource, plan: FramePlan) -> Iterator[Frame]:
         if name is not None:
             roles[name] = role
     gt_type = bag.topics.get(t.gt) if t.gt else None
+    rectifier = Rectifier() if plan.rectify else None
     infos: dict[str, dict[int, Any]] = {"left_info": {}, "right_info": {}}
     pending: dict[int, dict[str, Any]] = {}
     done: set[int] = set()
@@ -319,7 +330,7 @@ def iter_frames(bag: BagSource, plan: FramePlan) -> Iterator[Frame]:
         for ready in [s for s, e in pending.items() if _complete(s, e, plan, infos)]:
             entry = pending.pop(ready)
             done.add(ready)
-            yield _make_frame(index_of[ready], ready, entry, plan, infos, gt_type)
+            yield _make_frame(index_of[ready], ready, entry, plan, infos, gt_type, rectifier)
 
 
 def _complete(stamp: int, entry: dict[str, Any], plan: FramePlan, infos: dict[str, dict[int, Any]]) -> bool:
@@ -334,7 +345,7 @@ def _complete(stamp: int, entry: dict[str, Any], plan: FramePlan, infos: dict[st
 
 
 def _make_frame(index: int, stamp: int, entry: dict[str, Any], plan: FramePlan, infos: dict[str, dict[int, Any]],
-                gt_type: str | None) -> Frame:
+                gt_type: str | None, rectifier: Rectifier | None = None) -> Frame:
     left_msg, right_msg = entry["left"], entry["right"]
     li = infos["left_info"].get(plan.left_info_stamp.get(stamp, -1))
     ri = infos["right_info"].get(plan.right_info_stamp.get(stamp, -1))
@@ -354,7 +365,14 @@ def _make_frame(index: int, stamp: int, entry: dict[str, Any], plan: FramePlan, 
         right_pixels = right.pixels[:, :, ::-1] if right.pixels.ndim == 3 else right.pixels
     else:
         right_pixels = right.pixels
-    frame.left, frame.right, frame.channel_order = left.pixels, right_pixels, left.channel_order
+    left_pixels = left.pixels
+    if rectifier is not None:
+        try:
+            left_pixels, right_pixels = rectifier("left", left_pixels, li), rectifier("right", right_pixels, ri)
+        except InputError as exc:
+            frame.error = f"cannot rectify: {exc}"
+            return frame
+    frame.left, frame.right, frame.channel_order = left_pixels, right_pixels, left.channel_order
     frame.calibration, frame.calibration_problem = calibration_for_images(li, ri, *left.pixels.shape[:2])
     if "gt" in entry and gt_type is not None:
         try:
