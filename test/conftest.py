@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from lrcr_ros.ros.fastdds_profile import PROFILES_FILE_VARS
+
 from ros_harness import Tester, motorcycle_pair, write_tiny_preset
 
 

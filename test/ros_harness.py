@@ -75,6 +75,16 @@ def motorcycle_pair(height: int = 120, width: int = 160) -> tuple[np.ndarray, np
     return out[0], out[1]
 
 
+def distorted_view(rect: np.ndarray, k: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """What a camera with intrinsics ``k`` (3x3) and plumb_bob distortion ``d`` records of the rectified view
+    ``rect`` (R = I, P = K): each raw pixel shows ``rect`` where its undistorted ray lands."""
+    h, w = rect.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    pts = np.stack([xs.ravel(), ys.ravel()], axis=1).reshape(-1, 1, 2)
+    und = cv2.undistortPoints(pts, np.asarray(k, np.float64), np.asarray(d, np.float64), P=np.asarray(k, np.float64))
+    return cv2.remap(rect, und[:, 0, 0].reshape(h, w), und[:, 0, 1].reshape(h, w), cv2.INTER_LINEAR)
+
+
 def gray(rgb: np.ndarray) -> np.ndarray:
     """float32 luma of an RGB image (ITU-R 601 weights), computed here independently of the pipeline."""
     return rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
@@ -17,19 +16,11 @@ from lrcr_ros.bag.frame_sources import synthetic_frames
 from lrcr_ros.bag.make_bag import frame_messages, topic_names, write_bag
 from lrcr_ros.errors import InputError
 
-from ros_harness import write_tiny_preset
+from ros_harness import distorted_view, write_tiny_preset
 
 DOMAIN_ID = 74
 H, W, N = 96, 128, 2
 D = np.array([-0.15, 0.02, 0.0, 0.0, 0.0])
-
-
-def distort(rect: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """What a camera with intrinsics ``k`` and distortion :data:`D` records of the rectified view ``rect``."""
-    ys, xs = np.mgrid[0:H, 0:W].astype(np.float32)
-    pts = np.stack([xs.ravel(), ys.ravel()], axis=1).reshape(-1, 1, 2)
-    und = cv2.undistortPoints(pts, k, D, P=k)
-    return cv2.remap(rect, und[:, 0, 0].reshape(H, W), und[:, 0, 1].reshape(H, W), cv2.INTER_LINEAR)
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +41,7 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> dict:
                     k = msg.k.reshape(3, 3)
                 elif topic.endswith("image_rect"):
                     pixels = frame.left if topic.startswith("/left") else frame.right
-                    msg = M.image_message(distort(np.asarray(pixels), k), stamp, msg.header.frame_id)
+                    msg = M.image_message(distorted_view(np.asarray(pixels), k, D), stamp, msg.header.frame_id)
                     topic = topic.replace("image_rect", "image_raw")
                 w.write(topic, msg, stamp)
     return {"folder": folder, "preset": str(write_tiny_preset(folder))}

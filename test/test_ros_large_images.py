@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from lrcr_ros.ros.fastdds_profile import PROFILE_ENV, USER_TRANSPORT_VARS
+
 from ros_harness import PYTHON, REPO
 
 DOMAIN_ID = 71

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from ros_harness import (FOCAL, FRAME_LEFT, FRAME_RIGHT, assert_disparity_close, camera_infos, disparity_array,
-                         image_msg, stamp)
+                         distorted_view, image_msg, stamp)
 
 DOMAIN_ID = 48
 H, W = 96, 128
@@ -276,21 +276,12 @@ def test_compressed_transport_subscribes_the_remapped_base_plus_compressed_and_d
         assert "png" in snap.last_error and "12 bytes" in snap.last_error
 
 
-def distorted_copy(rect: np.ndarray, k: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """What a camera with intrinsics ``k`` and distortion ``d`` records of the rectified image ``rect``."""
-    h, w = rect.shape[:2]
-    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
-    pts = np.stack([xs.ravel(), ys.ravel()], axis=1).reshape(-1, 1, 2)
-    und = cv2.undistortPoints(pts, k, d, P=k)
-    return cv2.remap(rect, und[:, 0, 0].reshape(h, w), und[:, 0, 1].reshape(h, w), cv2.INTER_LINEAR)
-
-
 def test_rectify_subscribes_image_raw_and_matches_the_rectified_pair(context, tiny, pair):
     from lrcr_ros.pipeline import StereoPipeline
 
     k = np.array([[150.0, 0.0, (W - 1) / 2], [0.0, 150.0, (H - 1) / 2], [0.0, 0.0, 1.0]])
     d = np.array([-0.3, 0.08, 0.0, 0.0, 0.0])
-    raw = [distorted_copy(img, k, d) for img in pair]
+    raw = [distorted_view(img, k, d) for img in pair]
     st = stamp(40)
     infos = camera_infos(st, W, H, f=150.0)
     for info in infos:  # the pair itself is the rectified view: K = P[:, :3], R = I, this distortion

@@ -11,6 +11,8 @@ from sensor_msgs.msg import CameraInfo
 from lrcr_ros.errors import InputError
 from lrcr_ros.ros.rectify import CameraModel, Rectifier, rectify_maps
 
+from ros_harness import distorted_view
+
 H, W = 60, 80
 K = [70.0, 0.0, 39.5, 0.0, 72.0, 29.5, 0.0, 0.0, 1.0]
 
@@ -50,11 +52,7 @@ def test_rectifier_undoes_a_known_distortion_and_caches_its_maps():
     rect = cv2.GaussianBlur(rng.integers(0, 256, (H, W), dtype=np.uint8), (9, 9), 2.5)  # smooth: little lost
     d = (-0.4, 0.1, 0.0, 0.0, 0.0)
     camera = info(d=d)
-    # the raw image: each raw pixel shows the rectified image where its undistorted ray lands
-    ys, xs = np.mgrid[0:H, 0:W].astype(np.float32)
-    pts = np.stack([xs.ravel(), ys.ravel()], axis=1).reshape(-1, 1, 2)
-    und = cv2.undistortPoints(pts, np.array(K).reshape(3, 3), np.array(d), P=np.array(K).reshape(3, 3))
-    raw = cv2.remap(rect, und[:, 0, 0].reshape(H, W), und[:, 0, 1].reshape(H, W), cv2.INTER_LINEAR)
+    raw = distorted_view(rect, np.array(K).reshape(3, 3), np.array(d))
     rectifier = Rectifier()
     back = rectifier("left", raw, camera)
     inner = (slice(10, H - 10), slice(10, W - 10))  # the corners see outside the raw frame
