@@ -5,7 +5,8 @@ Arguments and remappings follow stereo_image_proc's stereo_image_proc.launch.py:
     ros2 launch lrcr_ros stereo.launch.py namespace:=stereo left_namespace:=left right_namespace:=right
     ros2 launch lrcr_ros stereo.launch.py params_file:=/path/to/stereo_node.yaml launch_point_cloud:=true
 
-The node reads <namespace>/<left_namespace>/image_rect, .../camera_info (and the right ones) and publishes
+The node reads <namespace>/<left_namespace>/image_rect (image_raw with its rectify parameter; image_transport's
+.../image_rect/compressed with image_transport: compressed), .../camera_info (and the right ones) and publishes
 <namespace>/disparity, <namespace>/attention, ... With launch_point_cloud:=true, stereo_image_proc's
 point_cloud_node turns <namespace>/disparity into <namespace>/points2 (it must be installed).
 
@@ -97,8 +98,10 @@ def _nodes(context: LaunchContext) -> list:
         parameters=[params_file],
         remappings=[
             ("left/image_rect", [left_ns, "/image_rect"]),
+            ("left/image_raw", [left_ns, "/image_raw"]),  # the inputs with rectify: true
             ("left/camera_info", [left_ns, "/camera_info"]),
             ("right/image_rect", [right_ns, "/image_rect"]),
+            ("right/image_raw", [right_ns, "/image_raw"]),
             ("right/camera_info", [right_ns, "/camera_info"]),
             ("right/disparity", [right_ns, "/disparity"]),
             ("right/attention", [right_ns, "/attention"]),

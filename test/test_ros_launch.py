@@ -23,7 +23,8 @@ LAUNCH_FILE = Path(__file__).resolve().parents[1] / "launch" / "stereo.launch.py
 DEFAULTS = {"namespace": "", "left_namespace": "left", "right_namespace": "right", "node_name": "stereo_node",
             "launch_point_cloud": "false"}
 ARGUMENTS = {*DEFAULTS, "params_file"}
-REMAPPED = {"left/image_rect", "left/camera_info", "right/image_rect", "right/camera_info"}
+REMAPPED = {"left/image_rect", "left/camera_info", "right/image_rect", "right/camera_info", "left/image_raw",
+            "right/image_raw"}
 ARGS_DOMAIN_ID = 50
 SIGINT_DOMAIN_ID = 51
 BAD_ARGS_DOMAIN_ID = 52
