@@ -4,7 +4,7 @@ Starts ``stereo_node`` (``--model``) as its own process, publishes ``--pairs`` b
 camera_info from this process, one after another (the next once the last is answered or ``--wait`` seconds
 passed), and prints one JSON line: which pairs were answered and how long each took from publishing to its
 disparity. ``--publisher`` / ``--node`` choose each side's Fast DDS setting (``auto``: lrcr_ros's profile,
-``off``: Fast DDS's defaults); ``--qos`` the inputs' reliability (``best_effort`` is SensorDataQoS, as camera
+``off``: Fast DDS's defaults, or a profiles file: ``LRCR_ROS_FASTDDS_PROFILE``'s values); ``--qos`` the inputs' reliability (``best_effort`` is SensorDataQoS, as camera
 drivers publish, and the node's default ``input_qos``). docs/node.md, "Images over 512 KB on one host".
 
     .venv/bin/python scripts/fastdds_large_images.py --model fast --size 640x480 --qos best_effort \\
@@ -27,8 +27,8 @@ def main() -> int:
     ap.add_argument("--size", default="640x480")
     ap.add_argument("--pairs", type=int, default=10)
     ap.add_argument("--qos", choices=("reliable", "best_effort"), default="reliable")
-    ap.add_argument("--publisher", choices=("auto", "off"), default="auto")
-    ap.add_argument("--node", choices=("auto", "off"), default="auto")
+    ap.add_argument("--publisher", default="auto", help="auto, off or a Fast DDS profiles file")
+    ap.add_argument("--node", default="auto", help="auto, off or a Fast DDS profiles file")
     ap.add_argument("--wait", type=float, default=5.0, help="seconds to wait for each pair's disparity")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--attention", action="store_true", help="the node also publishes attention (32FC1)")

@@ -14,9 +14,14 @@ REPO = Path(__file__).resolve().parents[1]
 NS = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 
 
+def room() -> int:
+    """/dev/shm with 1 GB free."""
+    return 1 << 30
+
+
 def test_auto_picks_the_shipped_profile_and_sets_both_variables(tmp_path):
     env: dict[str, str] = {}
-    choice = apply_profile(env, cwd=tmp_path)
+    choice = apply_profile(env, cwd=tmp_path, free_shm=room)
     assert choice.path == (REPO / "config" / "dds" / "fastdds_large_images.xml").resolve()
     assert [env[v] for v in PROFILES_FILE_VARS] == [str(choice.path)] * 2
     assert profile_in_force(env) == str(choice.path) and profile_in_force({}) == "defaults"
@@ -32,9 +37,15 @@ def test_auto_picks_the_shipped_profile_and_sets_both_variables(tmp_path):
 ])
 def test_a_users_own_configuration_is_left_alone(tmp_path, env, why):
     before = dict(env)
-    choice = apply_profile(env, cwd=tmp_path)
+    choice = apply_profile(env, cwd=tmp_path, free_shm=room)
     assert choice.path is None and why in choice.reason
     assert env == before
+
+
+def test_auto_keeps_the_defaults_when_dev_shm_is_nearly_full(tmp_path):
+    choice = choose_profile({}, tmp_path, lambda: 20 * 2 ** 20)
+    assert choice.path is None and "only 20 MB free in /dev/shm, under the 32 MB" in choice.reason
+    assert choose_profile({}, tmp_path, lambda: None).path is not None  # no /dev/shm to measure: load it
 
 
 def test_a_profiles_file_in_the_working_directory_is_left_alone(tmp_path):
@@ -46,7 +57,8 @@ def test_a_profiles_file_in_the_working_directory_is_left_alone(tmp_path):
 def test_an_explicit_profile_file_and_a_bad_one(tmp_path):
     mine = tmp_path / "mine.xml"
     mine.write_text("<profiles/>")
-    assert choose_profile({PROFILE_ENV: str(mine)}, tmp_path).path == mine.resolve()
+    assert choose_profile({PROFILE_ENV: str(mine)}, tmp_path, room).path == mine.resolve()
+    assert choose_profile({PROFILE_ENV: str(mine)}, tmp_path, lambda: 0).path == mine.resolve()  # yours: as is
     with pytest.raises(InputError, match=f"{PROFILE_ENV}='nosuch.xml': no such file"):
         choose_profile({PROFILE_ENV: "nosuch.xml"}, tmp_path)
 

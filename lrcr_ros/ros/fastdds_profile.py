@@ -12,7 +12,8 @@ benchmark's and the bag replay's publishers:
 
 * ``auto`` (the default): lrcr_ros's profile, unless the user has configured Fast DDS already (a profiles file
   or builtin-transport variable, or a ``DEFAULT_FASTRTPS_PROFILES.xml`` in the working directory, which Fast DDS
-  loads by itself), or the middleware is not Fast DDS;
+  loads by itself), the middleware is not Fast DDS, or ``/dev/shm`` has less than 32 MB free (a Docker
+  container's default 64 MB shared by several such processes);
 * ``off``: Fast DDS's own defaults;
 * a path: that profiles file, on the same conditions as ``auto``.
 
@@ -21,7 +22,8 @@ It has to be set before the process creates its first DDS participant (``rclpy.i
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, MutableMapping
+import shutil
+from collections.abc import Callable, Mapping, MutableMapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +35,9 @@ PROFILES_FILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILE
 USER_TRANSPORT_VARS = (*PROFILES_FILE_VARS, "FASTDDS_BUILTIN_TRANSPORTS")
 CWD_PROFILE_FILES = ("DEFAULT_FASTRTPS_PROFILES.xml", "DEFAULT_FASTDDS_PROFILES.xml")
 PROFILE_NAME = "fastdds_large_images.xml"
+SHM_DIR = "/dev/shm"
+# auto loads the profile only with room for two of its 16 MB segments: a full tmpfs would fail the process
+SHM_FREE_NEEDED_BYTES = 32 * 2 ** 20
 
 
 @dataclass(frozen=True)
@@ -54,8 +59,10 @@ def large_images_profile() -> Path:
     return path
 
 
-def choose_profile(env: Mapping[str, str], cwd: Path) -> ProfileChoice:
-    """What :func:`apply_profile` does for the environment ``env`` in the working directory ``cwd``."""
+def choose_profile(env: Mapping[str, str], cwd: Path,
+                   free_shm: Callable[[], int | None] | None = None) -> ProfileChoice:
+    """What :func:`apply_profile` does for the environment ``env`` in the working directory ``cwd``;
+    ``free_shm`` gives the free bytes of ``/dev/shm`` (:func:`shm_free_bytes` by default)."""
     setting = env.get(PROFILE_ENV, "").strip() or "auto"
     if setting.lower() == "off":
         return ProfileChoice(None, f"Fast DDS's own transport settings ({PROFILE_ENV}=off)")
@@ -69,6 +76,11 @@ def choose_profile(env: Mapping[str, str], cwd: Path) -> ProfileChoice:
     if local:
         return ProfileChoice(None, f"Fast DDS as configured by {cwd / local[0]}")
     if setting.lower() == "auto":
+        free = (free_shm or shm_free_bytes)()
+        if free is not None and free < SHM_FREE_NEEDED_BYTES:
+            return ProfileChoice(None, f"Fast DDS's own transport settings: only {free / 2 ** 20:.0f} MB free in "
+                                 f"{SHM_DIR}, under the {SHM_FREE_NEEDED_BYTES // 2 ** 20} MB lrcr_ros's profile "
+                                 "wants (a Docker container needs a larger --shm-size)")
         path = large_images_profile()
     else:
         path = Path(setting).expanduser()
@@ -78,11 +90,20 @@ def choose_profile(env: Mapping[str, str], cwd: Path) -> ProfileChoice:
     return ProfileChoice(path.resolve(), f"Fast DDS profile {path.resolve()}")
 
 
-def apply_profile(environ: MutableMapping[str, str] | None = None, cwd: Path | None = None) -> ProfileChoice:
+def shm_free_bytes(folder: str | None = None) -> int | None:
+    """Free bytes in the shared-memory file system (None where there is none, as on macOS)."""
+    try:
+        return shutil.disk_usage(folder or SHM_DIR).free
+    except OSError:
+        return None
+
+
+def apply_profile(environ: MutableMapping[str, str] | None = None, cwd: Path | None = None,
+                  free_shm: Callable[[], int | None] | None = None) -> ProfileChoice:
     """Point Fast DDS at :func:`choose_profile`'s file in ``environ`` (this process's environment by default,
     inherited by the processes it starts). Call it before ``rclpy.init``."""
     environ = os.environ if environ is None else environ
-    choice = choose_profile(environ, Path.cwd() if cwd is None else cwd)
+    choice = choose_profile(environ, Path.cwd() if cwd is None else cwd, free_shm)
     if choice.path is not None:
         for var in PROFILES_FILE_VARS:
             environ[var] = str(choice.path)
