@@ -33,15 +33,18 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--attention", action="store_true", help="the node also publishes attention (32FC1)")
     ap.add_argument("--domain-id", type=int, default=88)
+    ap.add_argument("--discovery-range", default="LOCALHOST", choices=("LOCALHOST", "SUBNET"),
+                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of both processes")
     args = ap.parse_args()
     width, height = (int(v) for v in args.size.lower().split("x"))
     reliable = args.qos == "reliable"
 
     clean = {k: v for k, v in os.environ.items() if not k.startswith(("FASTRTPS_", "FASTDDS_"))}
     os.environ.clear()
-    os.environ.update(clean, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", LRCR_ROS_FASTDDS_PROFILE=args.publisher)
+    os.environ.update(clean, ROS_AUTOMATIC_DISCOVERY_RANGE=args.discovery_range,
+                      LRCR_ROS_FASTDDS_PROFILE=args.publisher)
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
-    node_env = {**clean, "ROS_DOMAIN_ID": str(args.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    node_env = {**clean, "ROS_DOMAIN_ID": str(args.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": args.discovery_range,
                 "LRCR_ROS_FASTDDS_PROFILE": args.node, "PYTHONUNBUFFERED": "1"}
 
     from lrcr_ros.bench.cold_start import _Probe, _stereo_messages

@@ -29,6 +29,8 @@
     <transport_descriptor>
       <transport_id>lrcr_udpv4</transport_id>
       <type>UDPv4</type>
+      <!-- as rmw_fastrtps sets it for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: up to 32 participants a host -->
+      <maxInitialPeersRange>32</maxInitialPeersRange>
     </transport_descriptor>
   </transport_descriptors>
   <participant profile_name="lrcr_ros_large_images" is_default_profile="true">
