@@ -2,7 +2,7 @@
 
 Fast DDS (ROS 2 Jazzy's default middleware) moves messages between processes on one host through a 512 KB
 shared-memory segment per process. Larger messages overrun it before the subscriber has read them: a 640x480
-rgb8 pair over SensorDataQoS arrived 2 times in 10 at a live ``stereo_node``, and under reliable QoS the lost
+rgb8 pair over SensorDataQoS reached a live ``stereo_node`` 0 to 2 times in 10, and under reliable QoS the lost
 samples came on the writer's next heartbeat, 2-3 s late (docs/node.md, "Images over 512 KB on one host").
 ``config/dds/fastdds_large_images.xml`` gives each process a 16 MB segment instead.
 
@@ -36,6 +36,7 @@ USER_TRANSPORT_VARS = (*PROFILES_FILE_VARS, "FASTDDS_BUILTIN_TRANSPORTS")
 CWD_PROFILE_FILES = ("DEFAULT_FASTRTPS_PROFILES.xml", "DEFAULT_FASTDDS_PROFILES.xml")
 PROFILE_NAME = "fastdds_large_images.xml"
 SHM_DIR = "/dev/shm"
+SHM_DEFAULT_SEGMENT_BYTES = 512 * 1024  # Fast DDS's builtin shared-memory segment
 # auto loads the profile only with room for two of its 16 MB segments: a full tmpfs would fail the process
 SHM_FREE_NEEDED_BYTES = 32 * 2 ** 20
 
@@ -59,6 +60,12 @@ def large_images_profile() -> Path:
     return path
 
 
+def _fast_dds(env: Mapping[str, str]) -> bool:
+    """The middleware is Fast DDS: ``RMW_IMPLEMENTATION`` unset (Jazzy's default) or an rmw_fastrtps one."""
+    rmw = env.get("RMW_IMPLEMENTATION", "").strip()
+    return not rmw or "fastrtps" in rmw
+
+
 def choose_profile(env: Mapping[str, str], cwd: Path,
                    free_shm: Callable[[], int | None] | None = None) -> ProfileChoice:
     """What :func:`apply_profile` does for the environment ``env`` in the working directory ``cwd``;
@@ -66,9 +73,8 @@ def choose_profile(env: Mapping[str, str], cwd: Path,
     setting = env.get(PROFILE_ENV, "").strip() or "auto"
     if setting.lower() == "off":
         return ProfileChoice(None, f"Fast DDS's own transport settings ({PROFILE_ENV}=off)")
-    rmw = env.get("RMW_IMPLEMENTATION", "").strip()
-    if rmw and "fastrtps" not in rmw:
-        return ProfileChoice(None, f"middleware {rmw}: no Fast DDS profile applied")
+    if not _fast_dds(env):
+        return ProfileChoice(None, f"middleware {env['RMW_IMPLEMENTATION']}: no Fast DDS profile applied")
     configured = [v for v in USER_TRANSPORT_VARS if env.get(v, "").strip()]
     if configured:
         return ProfileChoice(None, f"Fast DDS as configured by {configured[0]}={env[configured[0]]}")
@@ -79,8 +85,8 @@ def choose_profile(env: Mapping[str, str], cwd: Path,
         free = (free_shm or shm_free_bytes)()
         if free is not None and free < SHM_FREE_NEEDED_BYTES:
             return ProfileChoice(None, f"Fast DDS's own transport settings: only {free / 2 ** 20:.0f} MB free in "
-                                 f"{SHM_DIR}, under the {SHM_FREE_NEEDED_BYTES // 2 ** 20} MB lrcr_ros's profile "
-                                 "wants (a Docker container needs a larger --shm-size)")
+                                 f"{SHM_DIR}, under the {SHM_FREE_NEEDED_BYTES // 2 ** 20} MB that lrcr_ros's profile "
+                                 "needs (a Docker container needs a larger --shm-size)")
         path = large_images_profile()
     else:
         path = Path(setting).expanduser()
@@ -116,15 +122,12 @@ def profile_in_force(env: Mapping[str, str] | None = None) -> str:
     return next((env[v] for v in PROFILES_FILE_VARS if env.get(v, "").strip()), "defaults")
 
 
-SHM_DEFAULT_SEGMENT_BYTES = 512 * 1024  # Fast DDS's builtin shared-memory segment
-
 
 def lost_sample_hint(message_bytes: int, env: Mapping[str, str] | None = None) -> str:
     """A hint for missing inputs when they are larger than Fast DDS's default segment ("" otherwise, or when
     the middleware is not Fast DDS): the publisher's segment decides, and the node cannot see it."""
     env = os.environ if env is None else env
-    rmw = env.get("RMW_IMPLEMENTATION", "").strip()
-    if message_bytes <= SHM_DEFAULT_SEGMENT_BYTES or (rmw and "fastrtps" not in rmw):
+    if message_bytes <= SHM_DEFAULT_SEGMENT_BYTES or not _fast_dds(env):
         return ""
     try:
         profile = str(large_images_profile())
