@@ -87,3 +87,18 @@ def test_rectify_without_camera_info_is_one_clear_error(tmp_path: Path, bags: di
     with pytest.raises(InputError, match="--rectify needs the left and right camera_info"):
         evaluate_bag(tmp_path / "noinfo", tmp_path / "o", model=bags["preset"], progress=False, rectify=True)
     assert not (tmp_path / "o").exists()
+
+
+def test_raw_topics_keep_their_namespace_and_camera_infos(tmp_path: Path) -> None:
+    from lrcr_ros.bag.bag_reader import open_bag
+    from lrcr_ros.bag.stereo_frames import resolve_topics
+
+    frame = next(iter(synthetic_frames(1, 7, H, W, 16)))
+    with BagWriter(tmp_path / "ns") as w:
+        for topic, msg in frame_messages(frame, int(1.7e18), topic_names("/robot")):
+            w.write(topic.replace("image_rect", "image_raw"), msg, int(1.7e18))
+    with open_bag(tmp_path / "ns") as b:
+        topics = resolve_topics(b, left="/robot/left/image_raw")
+    assert (topics.right, topics.namespace) == ("/robot/right/image_raw", "/robot")
+    assert (topics.left_info, topics.right_info, topics.gt) == ("/robot/left/camera_info", "/robot/right/camera_info",
+                                                                "/robot/gt/disparity")

@@ -60,9 +60,9 @@ class ReplayNode:
         from sensor_msgs.msg import CameraInfo, CompressedImage, Image
         from stereo_msgs.msg import DisparityImage
 
-        self.namespace = M.namespace(namespace)
         from ..ros.fastdds_profile import apply_profile
 
+        self.namespace = M.namespace(namespace)
         apply_profile()  # this process publishes the bag's images: its segment must hold them
         self.context = rclpy.context.Context()
         kwargs = {"domain_id": domain_id} if domain_id is not None else {}

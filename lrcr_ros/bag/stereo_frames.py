@@ -58,7 +58,7 @@ def add_topic_arguments(p: argparse.ArgumentParser) -> None:
                         "R, P) first, as image_proc does")
 
 
-def topic_args(args: argparse.Namespace) -> dict[str, str | None]:
+def topic_args(args: argparse.Namespace) -> dict[str, Any]:
     """The parsed topic options as :func:`resolve_topics` takes them."""
     return {"left": args.left_topic, "right": args.right_topic, "gt": args.gt_topic,
             "left_info": args.left_info_topic, "right_info": args.right_info_topic, "rectify": args.rectify}
@@ -123,7 +123,7 @@ def resolve_topics(bag: BagSource, left: str | None = None, right: str | None = 
         raise InputError(f"{left} is {topics[left]} but {right} is {topics[right]}: choose left and right topics of "
                          "one transport (both raw or both compressed)")
     base = _transport_base(left)
-    ns = base[: -len("/left/image_rect")] if base.endswith("/left/image_rect") else ""
+    ns = next((base[: -len(end)] for end in ("/left/image_rect", "/left/image_raw") if base.endswith(end)), "")
     if gt is None:
         gt = f"{ns}/gt/disparity" if f"{ns}/gt/disparity" in topics else None
     if gt is not None:
