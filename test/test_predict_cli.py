@@ -172,3 +172,50 @@ def test_precision_float32_is_the_in_process_reference_and_a_bad_name_is_refused
     np.testing.assert_allclose(read_disparity(out), ref.disparity, atol=1e-4)
     proc = _predict(*base, "--precision", "half")
     assert proc.returncode == 2 and "invalid choice: 'half'" in proc.stderr
+
+
+def _calibration_yaml(path: Path, k: np.ndarray, d: np.ndarray, p: np.ndarray, h: int, w: int) -> Path:
+    """A camera_calibration YAML file (the format camera_info_manager reads and writes)."""
+    doc = {"image_width": w, "image_height": h, "camera_name": path.stem, "distortion_model": "plumb_bob",
+           "camera_matrix": {"rows": 3, "cols": 3, "data": k.ravel().tolist()},
+           "distortion_coefficients": {"rows": 1, "cols": len(d), "data": d.tolist()},
+           "rectification_matrix": {"rows": 3, "cols": 3, "data": np.eye(3).ravel().tolist()},
+           "projection_matrix": {"rows": 3, "cols": 4, "data": p.ravel().tolist()}}
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_raw_images_with_calibration_files_are_rectified_first(pair_dir: Path, reference, tmp_path: Path) -> None:
+    from ros_harness import distorted_view
+
+    left, right = read_image(pair_dir / "left.png"), read_image(pair_dir / "right.png")
+    h, w = left.shape[:2]
+    k = np.array([[120.0, 0.0, (w - 1) / 2], [0.0, 120.0, (h - 1) / 2], [0.0, 0.0, 1.0]])
+    d = np.array([-0.3, 0.08, 0.0, 0.0, 0.0])
+    for name, img in (("left", left), ("right", right)):
+        cv2.imwrite(str(tmp_path / f"{name}_raw.png"), cv2.cvtColor(distorted_view(img, k, d), cv2.COLOR_RGB2BGR))
+    p_left = np.hstack([k, np.zeros((3, 1))])
+    p_right = p_left.copy()
+    p_right[0, 3] = -120.0 * 0.1
+    calib = ["--left-calibration", str(_calibration_yaml(tmp_path / "left.yaml", k, d, p_left, h, w)),
+             "--right-calibration", str(_calibration_yaml(tmp_path / "right.yaml", k, d, p_right, h, w))]
+    raw = ["--left", str(tmp_path / "left_raw.png"), "--right", str(tmp_path / "right_raw.png"),
+           "--model", str(pair_dir / "tiny.yaml")]
+    for out, extra in (("fixed.npy", calib), ("as_is.npy", [])):
+        proc = _predict(*raw, "--output", str(tmp_path / out), *extra)
+        assert proc.returncode == 0, proc.stderr
+    inner = (slice(8, h - 8), slice(40, w - 8))
+    want = reference.disparity[inner]
+
+    def agreement(name: str) -> float:
+        return float(np.mean(np.abs(read_disparity(tmp_path / name)[inner] - want) <= 1.0))
+
+    assert agreement("fixed.npy") > 0.85 and agreement("fixed.npy") > agreement("as_is.npy") + 0.05
+
+    proc = _predict(*raw, "--output", str(tmp_path / "x.npy"), *calib[:2])
+    _assert_one_line_error(proc, "--left-calibration and --right-calibration go together")
+    (tmp_path / "bad.yaml").write_text("image_width: 160\nimage_height: 96\ncamera_matrix: {data: [1, 2]}\n")
+    proc = _predict(*raw, "--output", str(tmp_path / "x.npy"), "--left-calibration", str(tmp_path / "bad.yaml"),
+                    "--right-calibration", calib[3])
+    _assert_one_line_error(proc, "'camera_matrix' needs a 'data' list of 9 numbers")
+    assert not (tmp_path / "x.npy").exists()

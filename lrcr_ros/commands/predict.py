@@ -1,4 +1,5 @@
-"""``predict``: dense float32 disparity of the left view of one pair, written as PFM, NPY or KITTI PNG."""
+"""``predict``: dense float32 disparity of the left view of one pair, written as PFM, NPY or KITTI PNG (a raw
+pair is rectified first with ``--left-calibration`` / ``--right-calibration``)."""
 from __future__ import annotations
 
 import argparse
@@ -11,8 +12,11 @@ from ..model.precision import add_precision_argument
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--left", required=True, help="left rectified image")
-    p.add_argument("--right", required=True, help="right rectified image")
+    p.add_argument("--left", required=True, help="left rectified image (raw with --left-calibration)")
+    p.add_argument("--right", required=True, help="right rectified image (raw with --right-calibration)")
+    p.add_argument("--left-calibration", help="camera_calibration YAML of the left camera: the images are raw and "
+                                              "are rectified with both calibrations first (needs --right-calibration)")
+    p.add_argument("--right-calibration", help="camera_calibration YAML of the right camera")
     p.add_argument("--output", required=True, help="left disparity: .pfm, .npy or .png (KITTI uint16 x 256)")
     p.add_argument("--attention", help="left attention map (last step), same formats")
     p.add_argument("--right-output", help="right-view disparity, same formats")
@@ -43,6 +47,14 @@ def run(args: argparse.Namespace) -> int:
                        (args.right_output, "--right-output")):
         _check_output(path, what)
     left, right = read_image(args.left), read_image(args.right)
+    if bool(args.left_calibration) != bool(args.right_calibration):
+        raise InputError("--left-calibration and --right-calibration go together: rectifying needs both cameras")
+    if args.left_calibration:
+        from ..ros.rectify import Rectifier, read_calibration_yaml
+
+        rectify = Rectifier()
+        left = rectify("left", left, read_calibration_yaml(args.left_calibration))
+        right = rectify("right", right, read_calibration_yaml(args.right_calibration))
     pipe = StereoPipeline.from_model(args.model, device=args.device, max_disparity=args.max_disparity,
                                      steps=args.steps, threads=args.threads, precision=args.precision)
     result = pipe(left, right, right_view=args.right_output is not None)

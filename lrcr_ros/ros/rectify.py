@@ -10,6 +10,8 @@ needs; disparity, ``f`` and ``t`` then come from the ``P`` matrices as for any r
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import cv2
@@ -103,3 +105,37 @@ class Rectifier:
             self._maps[side] = cached = (key, (h, w), map_x, map_y)
             self.builds += 1
         return cv2.remap(image, cached[2], cached[3], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+
+
+def read_calibration_yaml(path: str | Path) -> SimpleNamespace:
+    """A camera_calibration / camera_info_manager YAML file (``image_width``, ``image_height``,
+    ``distortion_model``, ``camera_matrix``, ``distortion_coefficients``, ``rectification_matrix``,
+    ``projection_matrix``, each matrix as ``{rows, cols, data}``) as a CameraInfo-like object for
+    :class:`Rectifier`; :class:`InputError` naming the file and what is wrong with it."""
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"calibration file {path} does not exist")
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise InputError(f"calibration file {path} is not readable YAML: {str(exc).splitlines()[0]}") from None
+
+    def data(key: str, size: int | None) -> list[float]:
+        entry = doc.get(key) if isinstance(doc, dict) else None
+        values = entry.get("data") if isinstance(entry, dict) else None
+        if not isinstance(values, list) or (size is not None and len(values) != size):
+            want = f"{size} numbers" if size else "a list of numbers"
+            raise InputError(f"calibration file {path}: '{key}' needs a 'data' list of {want} (camera_calibration's "
+                             "format)")
+        return [float(v) for v in values]
+
+    if not isinstance(doc, dict) or "image_width" not in doc or "image_height" not in doc:
+        raise InputError(f"calibration file {path} has no image_width / image_height: is it a camera_calibration "
+                         "YAML file?")
+    return SimpleNamespace(width=int(doc["image_width"]), height=int(doc["image_height"]),
+                           distortion_model=str(doc.get("distortion_model", "plumb_bob")),
+                           k=data("camera_matrix", 9), d=data("distortion_coefficients", None),
+                           r=data("rectification_matrix", 9), p=data("projection_matrix", 12),
+                           binning_x=0, binning_y=0, roi=None)
