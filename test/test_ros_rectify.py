@@ -88,3 +88,27 @@ def test_camera_infos_that_cannot_rectify_are_one_clear_error(msg, text):
         Rectifier()("right", np.zeros((H, W), np.uint8), None)
     with pytest.raises(InputError, match="describes a 80x60 image but the image is 40x30"):
         Rectifier()("left", np.zeros((30, 40), np.uint8), info())
+
+
+def test_calibration_yaml_files_read_like_camera_info(tmp_path):
+    import yaml
+
+    from lrcr_ros.ros.rectify import read_calibration_yaml
+
+    doc = {"image_width": W, "image_height": H, "distortion_model": "plumb_bob",
+           "camera_matrix": {"rows": 3, "cols": 3, "data": K},
+           "distortion_coefficients": {"rows": 1, "cols": 5, "data": [-0.1, 0.01, 0.0, 0.0, 0.0]},
+           "rectification_matrix": {"rows": 3, "cols": 3, "data": [1, 0, 0, 0, 1, 0, 0, 0, 1]},
+           "projection_matrix": {"rows": 3, "cols": 4, "data": [70, 0, 39.5, 0, 0, 72, 29.5, 0, 0, 0, 1, 0]}}
+    (tmp_path / "cam.yaml").write_text(yaml.safe_dump(doc))
+    info_from_file = read_calibration_yaml(tmp_path / "cam.yaml")
+    msg = info(d=(-0.1, 0.01, 0.0, 0.0, 0.0))
+    assert CameraModel.of(info_from_file, "left").key() == CameraModel.of(msg, "left").key()
+    with pytest.raises(InputError, match="does not exist"):
+        read_calibration_yaml(tmp_path / "nope.yaml")
+    (tmp_path / "other.yaml").write_text("name: x\n")
+    with pytest.raises(InputError, match="has no image_width / image_height"):
+        read_calibration_yaml(tmp_path / "other.yaml")
+    (tmp_path / "broken.yaml").write_text("image_width: [\n")
+    with pytest.raises(InputError, match="is not readable YAML"):
+        read_calibration_yaml(tmp_path / "broken.yaml")
