@@ -319,3 +319,25 @@ def test_rectify_without_camera_info_is_refused_at_start(context, tiny):
         StereoNode(context=context, parameter_overrides=[Parameter("model", value=str(tiny)),
                                                           Parameter("rectify", value=True),
                                                           Parameter("use_camera_info", value=False)])
+
+
+def test_bayer_images_are_demosaiced_before_matching(context, tiny, pair):
+    """image_raw of a colour camera is a Bayer mosaic: the node demosaics it (as image_proc's debayer)."""
+    from lrcr_ros.pipeline import StereoPipeline
+
+    want = StereoPipeline.from_model(str(tiny), threads=1)(*pair, channel_order="rgb", right_view=False).disparity
+    with node_with(context, model=str(tiny), threads=1) as node:
+        st = stamp(50)
+        li, ri = camera_infos(st, W, H)
+        node._received("left_info", li)
+        node._received("right_info", ri)
+        for slot, img, frame in (("left_image", pair[0], FRAME_LEFT), ("right_image", pair[1], FRAME_RIGHT)):
+            raw = np.zeros(img.shape[:2], np.uint8)
+            for i, letter in enumerate("rggb"):
+                dy, dx = divmod(i, 2)
+                raw[dy::2, dx::2] = img[dy::2, dx::2, "rgb".index(letter)]
+            node._received(slot, image_msg(raw, "bayer_rggb8", st, frame))
+        wait_idle(node)
+        (msg,) = node.pub_disparity.messages
+    inner = (slice(8, H - 8), slice(24, W - 8))
+    assert np.mean(np.abs(disparity_array(msg)[inner] - want[inner]) <= 1.0) > 0.9

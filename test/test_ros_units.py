@@ -433,3 +433,33 @@ def test_warm_up_size_is_parsed_or_refused_clearly():
     for bad in ("640", "640x", "axb", "8x8"):
         with pytest.raises(InputError, match="warm_up_size"):
             parse_size(bad)
+
+
+def mosaic(rgb: np.ndarray, pattern: str) -> np.ndarray:
+    """What a colour camera's sensor records: one channel a pixel, ``pattern`` (e.g. "rggb") the 2x2 tile from
+    the top-left pixel, row by row, as ROS's bayer_<pattern> encodings name it."""
+    out = np.zeros(rgb.shape[:2], rgb.dtype)
+    for i, letter in enumerate(pattern):
+        dy, dx = divmod(i, 2)
+        out[dy::2, dx::2] = rgb[dy::2, dx::2, "rgb".index(letter)]
+    return out
+
+
+@pytest.mark.parametrize("pattern", ["rggb", "bggr", "gbrg", "grbg"])
+def test_bayer_mosaics_demosaic_to_the_image_they_came_from(pattern):
+    import cv2
+
+    rng = np.random.default_rng(1)
+    rgb = cv2.GaussianBlur(rng.integers(0, 256, (40, 48, 3), dtype=np.uint8), (7, 7), 2.0)
+    inner = (slice(4, -4), slice(4, -4))
+    errors = {}
+    for other in ("rggb", "bggr", "gbrg", "grbg"):
+        raw = mosaic(rgb, other)
+        got = decode_image(f"bayer_{pattern}8", 40, 48, 48, 0, raw.tobytes())
+        assert got.channel_order == "rgb" and got.pixels.shape == (40, 48, 3)
+        errors[other] = np.abs(got.pixels[inner].astype(int) - rgb[inner].astype(int)).mean()
+    assert errors[pattern] < 2.0 and min(v for k, v in errors.items() if k != pattern) > 4.0, errors
+    wide = (rgb.astype(np.uint16) * 257)
+    got16 = decode_image(f"bayer_{pattern}16", 40, 48, 96, 0, mosaic(wide, pattern).tobytes())
+    assert got16.pixels.dtype == np.uint16
+    assert np.abs(got16.pixels[inner].astype(int) - wide[inner].astype(int)).mean() < 2.0 * 257

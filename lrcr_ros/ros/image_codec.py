@@ -25,6 +25,14 @@ ENCODINGS: dict[str, tuple[np.dtype, int, str]] = {
     "bgra8": (np.dtype(np.uint8), 4, "bgr"),
     "32FC1": (np.dtype(np.float32), 1, "gray"),
 }
+# raw colour cameras' mosaics (what image_raw carries before image_proc debayers it): one channel in the message,
+# RGB once demosaiced. ROS names the 2x2 pattern from the top-left pixel, OpenCV from the second row's second
+# pixel, so rggb is OpenCV's BG (checked by re-mosaicking an RGB image in test_ros_units).
+BAYER_PATTERNS = {"rggb": "COLOR_BayerBG2RGB", "bggr": "COLOR_BayerRG2RGB", "gbrg": "COLOR_BayerGR2RGB",
+                  "grbg": "COLOR_BayerGB2RGB"}
+for _pattern in BAYER_PATTERNS:
+    ENCODINGS[f"bayer_{_pattern}8"] = (np.dtype(np.uint8), 1, "rgb")
+    ENCODINGS[f"bayer_{_pattern}16"] = (np.dtype(np.uint16), 1, "rgb")
 
 
 class ImageError(InputError):
@@ -70,7 +78,20 @@ def decode_image(encoding: str, height: int, width: int, step: int, is_bigendian
     pixels = typed.astype(dtype, copy=False).reshape((height, width) if channels == 1 else (height, width, channels))
     if dtype.kind == "f" and not np.isfinite(pixels).all():
         raise ImageError("non_finite", "float image has non-finite (NaN or inf) pixels")
+    if encoding.startswith("bayer_"):
+        return DecodedImage(demosaic(pixels, encoding), order)
     return DecodedImage(pixels, order)
+
+
+def demosaic(mosaic: np.ndarray, encoding: str) -> np.ndarray:
+    """RGB of a ``bayer_<pattern>8`` / ``16`` mosaic (OpenCV's bilinear demosaicing, as image_proc's default)."""
+    import cv2
+
+    pattern = encoding[len("bayer_"):].rstrip("0123456789")
+    if mosaic.shape[0] < 2 or mosaic.shape[1] < 2:
+        raise ImageError("zero_size", f"a {encoding} mosaic needs at least 2x2 pixels, got "
+                         f"{mosaic.shape[1]}x{mosaic.shape[0]}")
+    return cv2.cvtColor(np.ascontiguousarray(mosaic), getattr(cv2, BAYER_PATTERNS[pattern]))
 
 
 def decode_compressed_image(fmt: str, data: bytes | bytearray | memoryview | np.ndarray) -> DecodedImage:
