@@ -85,6 +85,16 @@ def distorted_view(rect: np.ndarray, k: np.ndarray, d: np.ndarray) -> np.ndarray
     return cv2.remap(rect, und[:, 0, 0].reshape(h, w), und[:, 0, 1].reshape(h, w), cv2.INTER_LINEAR)
 
 
+def mosaic(rgb: np.ndarray, pattern: str) -> np.ndarray:
+    """What a colour camera's sensor records: one channel a pixel, ``pattern`` (e.g. "rggb") the 2x2 tile from
+    the top-left pixel, row by row, as ROS's bayer_<pattern> encodings name it."""
+    out = np.zeros(rgb.shape[:2], rgb.dtype)
+    for i, letter in enumerate(pattern):
+        dy, dx = divmod(i, 2)
+        out[dy::2, dx::2] = rgb[dy::2, dx::2, "rgb".index(letter)]
+    return out
+
+
 def gray(rgb: np.ndarray) -> np.ndarray:
     """float32 luma of an RGB image (ITU-R 601 weights), computed here independently of the pipeline."""
     return rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)

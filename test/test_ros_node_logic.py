@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from ros_harness import (FOCAL, FRAME_LEFT, FRAME_RIGHT, assert_disparity_close, camera_infos, disparity_array,
-                         distorted_view, image_msg, stamp)
+                         distorted_view, image_msg, mosaic, stamp)
 
 DOMAIN_ID = 48
 H, W = 96, 128
@@ -332,11 +332,7 @@ def test_bayer_images_are_demosaiced_before_matching(context, tiny, pair):
         node._received("left_info", li)
         node._received("right_info", ri)
         for slot, img, frame in (("left_image", pair[0], FRAME_LEFT), ("right_image", pair[1], FRAME_RIGHT)):
-            raw = np.zeros(img.shape[:2], np.uint8)
-            for i, letter in enumerate("rggb"):
-                dy, dx = divmod(i, 2)
-                raw[dy::2, dx::2] = img[dy::2, dx::2, "rgb".index(letter)]
-            node._received(slot, image_msg(raw, "bayer_rggb8", st, frame))
+            node._received(slot, image_msg(mosaic(img, "rggb"), "bayer_rggb8", st, frame))
         wait_idle(node)
         (msg,) = node.pub_disparity.messages
     inner = (slice(8, H - 8), slice(24, W - 8))

@@ -18,6 +18,8 @@ from lrcr_ros.ros.params import STATIC_PARAMS, ParamSpec, live_params
 from lrcr_ros.ros.sync import StereoSynchronizer
 from lrcr_ros.ros.worker import LatestWorker
 
+from ros_harness import mosaic
+
 S = 1_000_000_000
 
 
@@ -433,16 +435,6 @@ def test_warm_up_size_is_parsed_or_refused_clearly():
     for bad in ("640", "640x", "axb", "8x8"):
         with pytest.raises(InputError, match="warm_up_size"):
             parse_size(bad)
-
-
-def mosaic(rgb: np.ndarray, pattern: str) -> np.ndarray:
-    """What a colour camera's sensor records: one channel a pixel, ``pattern`` (e.g. "rggb") the 2x2 tile from
-    the top-left pixel, row by row, as ROS's bayer_<pattern> encodings name it."""
-    out = np.zeros(rgb.shape[:2], rgb.dtype)
-    for i, letter in enumerate(pattern):
-        dy, dx = divmod(i, 2)
-        out[dy::2, dx::2] = rgb[dy::2, dx::2, "rgb".index(letter)]
-    return out
 
 
 @pytest.mark.parametrize("pattern", ["rggb", "bggr", "gbrg", "grbg"])
