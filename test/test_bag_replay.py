@@ -120,6 +120,12 @@ def test_no_running_node_is_one_clear_message(setup: dict, tmp_path: Path) -> No
         replay_bag(setup["bag"], tmp_path / "x", use_running_node=True, node_namespace="/nobody",
                    startup_timeout=2.0, progress=False)
     assert time.monotonic() - start < 30 and not (tmp_path / "x").exists()
+    bag = tmp_path / "png"
+    write_bag(synthetic_frames(1, 21, H, W, 16), bag, image_format="png")
+    with pytest.raises(InputError, match="/nobody/left/image_rect/compressed.*start one with "
+                                         "image_transport:=compressed"):
+        replay_bag(bag, tmp_path / "y", use_running_node=True, node_namespace="/nobody", startup_timeout=2.0,
+                   progress=False)
 
 
 def test_node_that_cannot_start_is_one_clear_message(setup: dict, tmp_path: Path) -> None:

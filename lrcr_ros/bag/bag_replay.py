@@ -26,7 +26,7 @@ from .bag_reader import BagSource, open_bag
 from .bag_writer import STORAGES, BagWriter
 from .figures import pick_frames, write_figures
 from .node_outputs import OUTPUT_TYPES
-from .replay_dds import INPUT_NAMES, INPUT_ROLES, ReplayNode, StereoNodeProcess, replay_params, write_params_file
+from .replay_dds import INPUT_ROLES, ReplayNode, StereoNodeProcess, replay_params, write_params_file
 from .report import build_report, finish_run, print_summary, progress_bar
 from .scoring import RunScores
 from .staged_output import StagedOutput
@@ -74,13 +74,15 @@ def wait_for_node(replay: ReplayNode, roles: tuple[str, ...], node: StereoNodePr
             time.sleep(0.5)  # let the reverse match (its publishers -> our subscriptions) settle too
             return time.monotonic() - start
         time.sleep(0.1)
-    missing = [replay.topic(INPUT_NAMES[r]) for r in roles
-               if replay.pubs[r].get_subscription_count() == 0]
+    missing = [replay.pubs[r].topic_name for r in roles if replay.pubs[r].get_subscription_count() == 0]
     where = f"namespace {replay.namespace or '/'}"
     if node is None:
+        needs = [hint for part, hint in (("/compressed", "image_transport:=compressed"), ("image_raw", "rectify:=true"))
+                 if any(part in t for t in missing)]
         raise InputError(f"no running stereo_node found in {where} after {timeout:.0f} s (nothing subscribes to "
                          f"{', '.join(missing) or 'the inputs'} or publishes {replay.topic('disparity')}); start "
-                         "one, pass its --node-namespace, or leave out --use-running-node")
+                         "one" + (f" with {' and '.join(needs)}" if needs else "")
+                         + ", pass its --node-namespace, or leave out --use-running-node")
     raise InputError(f"the stereo_node bag_replay started was not ready after {timeout:.0f} s; its log:\n"
                      f"{node.log_tail()}")
 
@@ -281,7 +283,7 @@ def replay_bag(bag_path: str | Path, output: str | Path, *, rate_scale: float = 
                     tail = ("; the bag has no camera_info, so a running node needs use_camera_info:=false to answer "
                             "without calibration")
                 raise InputError(f"the stereo_node answered none of the {len(playback.pair_time)} frames published "
-                                 f"to {replay.topic(INPUT_NAMES['left'])}{tail}")
+                                 f"to {replay.pubs['left'].topic_name}{tail}")
             fields = next(iter(rx.fields.values()))
             scores = RunScores(float(fields["max_disparity"]), pick_frames(figure_frames, len(plan.stamps)), sgbm)
             dropped = score_replay(bag, plan, recorded, namespace, rx, playback.pair_time, scores)
