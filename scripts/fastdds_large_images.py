@@ -47,7 +47,7 @@ def main() -> int:
     node_env = {**clean, "ROS_DOMAIN_ID": str(args.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": args.discovery_range,
                 "LRCR_ROS_FASTDDS_PROFILE": args.node, "PYTHONUNBUFFERED": "1"}
 
-    from lrcr_ros.bench.cold_start import _Probe, _stereo_messages
+    from lrcr_ros.bench.cold_start import _Probe, _stereo_messages, stop_process
     from lrcr_ros.bench.worker import benchmark_pair
 
     namespace = f"/lrcr_dds_check_{os.getpid()}"
@@ -87,11 +87,7 @@ def main() -> int:
                           "node_warnings_naming_the_segment": len(warned), "first_warning": warned[:1]}))
         return 0
     finally:
-        node.terminate()
-        try:
-            node.wait(10)
-        except subprocess.TimeoutExpired:
-            node.kill()
+        stop_process(node)
         probe.close()
         log.close()
 

@@ -51,6 +51,16 @@ def _stereo_messages(left: np.ndarray, right: np.ndarray, sec: int) -> list[tupl
     return out
 
 
+def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> None:
+    """SIGTERM, then SIGKILL after ``timeout`` seconds."""
+    proc.terminate()
+    try:
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(5)
+
+
 def _round(value: float | None) -> float | None:
     return None if value is None else round(value, 1)
 
@@ -189,11 +199,6 @@ def measure_cold_start(model: str, left: np.ndarray, right: np.ndarray, threads:
                 "next_frames_node_ms": _round(statistics.median(node_ms[1:]) if None not in node_ms[1:] else None),
                 "threads": int(threads), "fastdds_profile": profile_in_force()}
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
+        stop_process(proc)
         probe.close()
         log.close()

@@ -52,6 +52,11 @@ class DecodedImage:
     channel_order: str
 
 
+def _bytes(data: bytes | bytearray | memoryview | np.ndarray) -> np.ndarray:
+    """A message's ``data`` as a flat uint8 array (no copy)."""
+    return np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.view(np.uint8).ravel()
+
+
 def decode_image(encoding: str, height: int, width: int, step: int, is_bigendian: bool | int,
                  data: bytes | bytearray | memoryview | np.ndarray) -> DecodedImage:
     """Decode an Image message's fields; :class:`ImageError` (an :class:`InputError`) names any inconsistency."""
@@ -65,7 +70,7 @@ def decode_image(encoding: str, height: int, width: int, step: int, is_bigendian
     if step < row_bytes:
         raise ImageError("step_too_small",
                          f"image step {step} is smaller than width x bytes per pixel = {row_bytes}")
-    buf = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.view(np.uint8).ravel()
+    buf = _bytes(data)
     needed = step * (height - 1) + row_bytes
     if buf.size < needed:
         raise ImageError("data_too_short", f"image data has {buf.size} bytes; {encoding} {width}x{height} with "
@@ -100,7 +105,7 @@ def decode_compressed_image(fmt: str, data: bytes | bytearray | memoryview | np.
     a 16-bit PNG stays uint16). :class:`ImageError` when the bytes are not an image OpenCV can read."""
     import cv2
 
-    buf = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.view(np.uint8).ravel()
+    buf = _bytes(data)
     if buf.size == 0:
         raise ImageError("zero_size", f"compressed image ({fmt!r}) has no data")
     pixels = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
