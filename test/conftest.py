@@ -9,27 +9,20 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import os
-
 import numpy as np
 import pytest
 
 from lrcr_ros.ros.fastdds_profile import PROFILES_FILE_VARS
 
-from ros_harness import Tester, motorcycle_pair, write_tiny_preset
+from ros_harness import Tester, environ_set, motorcycle_pair, write_tiny_preset
 
 
 @pytest.fixture(scope="module", autouse=True)
 def fastdds_profile_stays_in_its_module() -> Iterator[None]:
     """bag_replay and the cold-start benchmark point this process's Fast DDS at lrcr_ros's profile (and the
     nodes they start inherit it): undo that after each module, so every module's nodes choose for themselves."""
-    saved = {v: os.environ.get(v) for v in PROFILES_FILE_VARS}
-    yield
-    for var, value in saved.items():
-        if value is None:
-            os.environ.pop(var, None)
-        else:
-            os.environ[var] = value
+    with environ_set(PROFILES_FILE_VARS):
+        yield
 
 
 @pytest.fixture(scope="module")

@@ -35,6 +35,22 @@ FRAME_LEFT = "stereo_left_optical"
 FRAME_RIGHT = "stereo_right_optical"
 
 
+@contextmanager
+def environ_set(names: tuple[str, ...] = (), **values: str) -> Iterator[None]:
+    """Set ``values`` in this process's environment; on exit restore those and ``names`` (which the body
+    may set) to what they were, unset ones unset."""
+    saved = {k: os.environ.get(k) for k in (*names, *values)}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
 def ros_env(domain_id: int, extra: dict[str, str] | None = None) -> dict[str, str]:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",

@@ -2,7 +2,6 @@
 rectified bag gives, the live node rectifying exactly as bag_eval does."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,7 @@ from lrcr_ros.bag.frame_sources import synthetic_frames
 from lrcr_ros.bag.make_bag import frame_messages, topic_names, write_bag
 from lrcr_ros.errors import InputError
 
-from ros_harness import distorted_view, write_tiny_preset
+from ros_harness import distorted_view, environ_set, write_tiny_preset
 
 DOMAIN_ID = 74
 H, W, N = 96, 128, 2
@@ -62,14 +61,9 @@ def test_rectified_raw_bag_scores_like_the_rectified_one_and_unrectified_worse(b
 
 def test_replay_rectifies_in_the_node_exactly_as_bag_eval_does(bags: dict) -> None:
     f, preset = bags["folder"], bags["preset"]
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    os.environ.update(ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    try:
+    with environ_set(ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"):
         live = replay_bag(f / "raw", f / "live", model=preset, lockstep=True, threads=1, progress=False,
                           startup_timeout=120.0, rectify=True, left="/left/image_raw")
-    finally:
-        for k, v in saved.items():
-            os.environ.pop(k, None) if v is None else os.environ.__setitem__(k, v)
     offline = evaluate_bag(f / "raw", f / "offline", model=preset, progress=False, rectify=True,
                            left="/left/image_raw")
     assert live["frames"]["answered"] == N

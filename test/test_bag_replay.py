@@ -2,7 +2,6 @@
 drops accounted for, and a clear message when there is no node."""
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
@@ -18,7 +17,7 @@ from lrcr_ros.bag.make_bag import write_bag
 from lrcr_ros.bag.replay_dds import StereoNodeProcess, replay_params, write_params_file
 from lrcr_ros.errors import InputError
 
-from ros_harness import write_tiny_preset
+from ros_harness import environ_set, write_tiny_preset
 
 DOMAIN_ID = 64
 H, W, N = 96, 128, 4
@@ -26,14 +25,8 @@ H, W, N = 96, 128, 4
 
 @pytest.fixture(scope="module", autouse=True)
 def ros_domain() -> None:
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "OMP_NUM_THREADS")}
-    os.environ.update(ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", OMP_NUM_THREADS="1")
-    yield
-    for k, v in saved.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
+    with environ_set(ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", OMP_NUM_THREADS="1"):
+        yield
 
 
 @pytest.fixture(scope="module")
