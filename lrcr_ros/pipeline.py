@@ -5,6 +5,7 @@ images -> validation -> gray, standardised, resized to the working resolution ->
 """
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass, field, replace
 
@@ -52,6 +53,7 @@ class StereoResult:
     steps_run: int = 0
     timings: dict[str, float] = field(default_factory=dict)
     model: str = ""
+    working_scale: float = 1.0  # model resolution / input resolution this pair ran at
 
 
 def validate_pair(left: np.ndarray, right: np.ndarray) -> None:
@@ -173,8 +175,20 @@ class StereoPipeline:
 
     @property
     def working_scale(self) -> float:
-        """Model resolution / input resolution: the preset's ``scale`` times ``input_scale``."""
+        """Model resolution / input resolution: the preset's ``scale`` times ``input_scale`` (for an input of
+        a given size, :meth:`at_size`'s)."""
         return float(self.preset.scale) * self.input_scale
+
+    def at_size(self, height: int, width: int) -> "StereoPipeline":
+        """This pipeline for inputs of ``height`` x ``width``: itself, or where the preset's ``small_images``
+        raises the working scale of such an image (:meth:`Preset.scale_for`), a shallow copy at that scale
+        sharing the weights and the settings of this call. ``__call__`` runs each pair through it."""
+        preset = self.preset.at_size(height, width)
+        if preset is self.preset:
+            return self
+        sized = copy.copy(self)
+        sized.preset, sized.model = preset, self.model.at_geometry(preset)
+        return sized
 
     @property
     def delta_d(self) -> float:
@@ -255,7 +269,8 @@ class StereoPipeline:
 
         ``keep_steps`` also returns every recurrent step's maps, post-processed like the final ones.
         """
-        result = self._predict(left, right, channel_order, keep_steps, right_view, steps)
+        validate_pair(left, right)
+        result = self.at_size(*left.shape[:2])._predict(left, right, channel_order, keep_steps, right_view, steps)
         release_growth()  # the frame's buffers are free now: bounds the kept heap (lrcr_ros/runtime.py)
         return result
 
@@ -279,7 +294,7 @@ class StereoPipeline:
         timings["postprocess"] = _ms(t)
         timings["total"] = _ms(t0)
         return StereoResult(disp, disp_r if right_view else None, att, att_r if right_view else None, kept,
-                            steps_run, timings, self.name)
+                            steps_run, timings, self.name, self.working_scale)
 
     def _volumes(self, tl: Tensor, tr: Tensor, timings: dict[str, float]
                  ) -> tuple[Tensor, Tensor, PairFeatures, tuple[np.ndarray, np.ndarray]]:

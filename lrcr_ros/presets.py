@@ -24,6 +24,7 @@ from .errors import InputError
 PACKAGE_DIR = Path(__file__).resolve().parent
 WEIGHTS_DIR = PACKAGE_DIR / "weights"
 RANGE_LIMITS = (16, 256)  # the disparity ranges every any-range preset takes (max_disparity, input pixels)
+SMALL_IMAGE_REFERENCE = (640, 480)  # small_images.reference_size when a preset leaves it out (width, height)
 
 
 def config_dir() -> Path:
@@ -68,6 +69,8 @@ class Preset:
     coarse_lrcr: dict[str, Any] = field(default_factory=dict)
     fine_lrcr: dict[str, Any] = field(default_factory=dict)  # the working-resolution LRCR (model/fine_lrcr.py)
     pad_borders: bool = False
+    # images with fewer pixels than reference_size run at a larger scale, up to max_scale (see scale_for)
+    small_images: dict[str, Any] = field(default_factory=dict)
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -82,6 +85,43 @@ class Preset:
         if self.fine_lrcr and not self.coarse_lrcr:
             raise InputError(f"preset {self.name!r}: fine_lrcr refines the coarse-to-fine read-out and needs "
                              "coarse_lrcr")
+        self._check_small_images()
+
+    def _check_small_images(self) -> None:
+        rule = self.small_images
+        if not rule:
+            return
+        where = f"preset {self.name!r}: small_images"
+        unknown = sorted(set(rule) - {"max_scale", "reference_size"})
+        if unknown:
+            raise InputError(f"{where} has unknown keys {', '.join(unknown)} (max_scale, reference_size)")
+        top = float(rule.get("max_scale", 1.0))
+        if not float(self.scale) <= top <= 1.0:
+            raise InputError(f"{where}.max_scale must be in [scale = {self.scale}, 1], got {top}")
+        size = rule.get("reference_size", SMALL_IMAGE_REFERENCE)
+        if (not isinstance(size, (list, tuple)) or len(size) != 2
+                or not all(isinstance(v, int) and v > 0 for v in size)):
+            raise InputError(f"{where}.reference_size must be [width, height] in pixels, got {size!r}")
+
+    def scale_for(self, height: int, width: int) -> float:
+        """The working scale of an input of ``height`` x ``width``: ``scale``, or for an image with fewer pixels
+        than ``small_images.reference_size`` the scale that gives it the reference's working pixels, rounded
+        down to a multiple of 1/16 and at most ``small_images.max_scale``. So no image smaller than the
+        reference works on more pixels than the reference does, and small images use that budget for
+        resolution."""
+        base = float(self.scale)
+        if not self.small_images:
+            return base
+        ref_w, ref_h = self.small_images.get("reference_size", SMALL_IMAGE_REFERENCE)
+        wanted = base * math.sqrt(ref_w * ref_h / max(1, int(height) * int(width)))
+        top = float(self.small_images.get("max_scale", 1.0))
+        return min(top, max(base, math.floor(wanted * 16.0 + 1e-9) / 16.0))
+
+    def at_size(self, height: int, width: int) -> "Preset":
+        """This preset at the working scale of an input of ``height`` x ``width`` (:meth:`scale_for`): itself,
+        or a copy with that ``scale``."""
+        scale = self.scale_for(height, width)
+        return self if scale == float(self.scale) else replace(self, scale=scale)
 
     @property
     def any_range(self) -> bool:
@@ -131,7 +171,8 @@ class Preset:
     def to_dict(self) -> dict[str, Any]:
         return {k: copy.deepcopy(getattr(self, k)) for k in (
             "name", "description", "cost_network", "cost_head", "max_disparity", "scale", "method", "lrcr",
-            "weights", "postprocess", "aggregation", "cross_aggregation", "coarse_lrcr", "fine_lrcr", "pad_borders")}
+            "weights", "postprocess", "aggregation", "cross_aggregation", "coarse_lrcr", "fine_lrcr", "pad_borders",
+            "small_images")}
 
     @staticmethod
     def from_dict(d: dict[str, Any], source: str = "") -> "Preset":

@@ -41,6 +41,7 @@ def coarse_truth(gt: np.ndarray, valid: np.ndarray, shape: tuple[int, int], scal
 
 def run_pair(pipe: StereoPipeline, sample, rows: dict[str, PairsRow], domain: str) -> None:
     """Every variant on one pair, sharing its features and aggregated volumes."""
+    pipe = pipe.at_size(*sample.left.shape[:2])  # the working scale the pipeline runs this pair's size at
     tl, tr, guides = pipe.prepare(sample.left, sample.right)
     size = tuple(guides[0].shape)
     model = pipe.model

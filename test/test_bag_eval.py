@@ -41,7 +41,7 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
 def test_numbers_equal_direct_pipeline_and_metrics(setup: dict) -> None:
     pipe = StereoPipeline.from_model(str(setup["preset"]))
     report = setup["report"]
-    max_pixels = disparity_fields(PipelineFacts.of(pipe)).max_pixels
+    max_pixels = disparity_fields(PipelineFacts.of(pipe, *setup["frames"][0].left.shape[:2])).max_pixels
     direct, direct_sgbm = [], []
     for i, frame in enumerate(setup["frames"]):
         result = pipe(frame.left, frame.right, keep_steps=True)
@@ -65,7 +65,7 @@ def test_numbers_equal_direct_pipeline_and_metrics(setup: dict) -> None:
 
 def test_output_bag_has_the_node_topics(setup: dict) -> None:
     pipe = StereoPipeline.from_model(str(setup["preset"]))
-    fields = disparity_fields(PipelineFacts.of(pipe))
+    fields = disparity_fields(PipelineFacts.of(pipe, *setup["frames"][0].left.shape[:2]))
     with open_bag(setup["out"] / "bag") as bag:
         assert bag.topics == {"/cam/disparity": M.DISPARITY, "/cam/attention": M.IMAGE,
                               "/cam/right/disparity": M.DISPARITY, "/cam/right/attention": M.IMAGE,

@@ -123,8 +123,8 @@ def test_a_model_at_another_range_shares_its_weights_and_pools_more() -> None:
 
     preset = resolve_model("lrcr_coarse")
     model = StereoModel(preset, load_pretrained=False)
-    wide = model.at_range(preset.with_max_disparity(256))
+    wide = model.at_geometry(preset.with_max_disparity(256))
     assert wide.lrcr is model.lrcr and wide.cost_net is model.cost_net
     assert (model.pool_factor, wide.pool_factor) == (2, 4) and model.preset.max_disparity == 128
     with pytest.raises(ValueError, match="same preset"):
-        model.at_range(resolve_model("fast"))
+        model.at_geometry(resolve_model("fast"))

@@ -146,16 +146,19 @@ def test_bad_arguments_are_one_clear_error() -> None:
         PostProcessConfig(full_res_p1=-0.1)
 
 
-def test_the_fast_preset_runs_the_step_and_it_sharpens_a_sub_pixel_shift() -> None:
-    """``fast`` (quarter-resolution costs) on a pair shifted by 9.4 px: the step is timed, and the error of the
-    published disparity falls with it (the default's half-resolution pipeline leaves it off)."""
+def test_the_fast_preset_runs_the_step_and_it_sharpens_a_sub_pixel_shift(tmp_path) -> None:
+    """``fast`` (3/8-resolution costs) on a pair shifted by 9.4 px: the step is timed, and the error of the
+    published disparity falls with it (the default's pipeline leaves it off). The pair is small, so fast is held
+    at its own scale (``small_images`` would run it at full resolution, where the step has less to mend)."""
     from lrcr_ros.pipeline import StereoPipeline
 
     true_d = 9.4
     left = (textured(96, 320, seed=5) * 255).astype(np.float32)
     right = sample_along_rows(left, np.full(left.shape, true_d, np.float32))
     left, right = left.astype(np.uint8), right.astype(np.uint8)
-    pipe = StereoPipeline.from_model("fast", max_disparity=32)
+    held = tmp_path / "fast_held.yaml"
+    held.write_text("extends: fast\nsmall_images: null\n")
+    pipe = StereoPipeline.from_model(str(held), max_disparity=32)
     on = pipe(left, right, channel_order="gray", right_view=False)
     pipe.set_postprocess(full_res_step=False)
     off = pipe(left, right, channel_order="gray", right_view=False)

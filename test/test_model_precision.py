@@ -124,13 +124,13 @@ def test_pipeline_in_a_low_precision_gives_the_float32_disparity_up_to_rounding(
 
 
 def test_a_pipeline_on_a_shallow_copy_leaves_the_training_model_in_float32():
-    """The trainer's validations run the pipeline on ``model.at_range(preset)``: its number format is the copy's."""
+    """The trainer's validations run the pipeline on ``model.at_geometry(preset)``: its number format is the copy's."""
     from lrcr_ros.model.stereo_model import StereoModel
     from lrcr_ros.pipeline import StereoPipeline
     from lrcr_ros.presets import resolve_model
 
     preset = resolve_model("mccnn_wta")
     model = StereoModel(preset)
-    pipe = StereoPipeline(preset, model.at_range(preset), precision="bfloat16")
+    pipe = StereoPipeline(preset, model.at_geometry(preset), precision="bfloat16")
     assert pipe.precision == "bfloat16" and model.feature_dtype == torch.float32
     assert pipe.model.cost_net is model.cost_net  # the same weights

@@ -171,6 +171,34 @@ def test_input_scale_searches_a_wider_range_coarser_at_the_input_size(tmp_path: 
         pipe.set_input_scale(0.05)
 
 
+def test_a_small_image_runs_at_the_scale_its_preset_gives_it_and_its_facts_follow(tmp_path: Path) -> None:
+    """``small_images``: a pair with a quarter of the reference's pixels runs at twice the scale, exactly as
+    the same preset fixed at that scale; the reference size runs the preset itself; ``input_scale`` applies on
+    top; the node's DisparityImage numbers are those of the scale the size ran at."""
+    from lrcr_ros.ros.outputs import PipelineFacts
+
+    rule = {"max_scale": 1.0, "reference_size": [160, 96]}
+    pipe = StereoPipeline.from_model(_write_preset(tmp_path, "sized", small_images=rule), precision="float32")
+    fixed = StereoPipeline.from_model(_write_preset(tmp_path, "fixed", scale=1.0), precision="float32")
+    assert pipe.at_size(96, 160) is pipe and pipe.at_size(200, 300) is pipe
+    small = pipe.at_size(48, 80)
+    assert small.working_scale == 1.0 and small.model.cost_net is pipe.model.cost_net
+    assert pipe.working_scale == 0.5 and pipe.preset.scale == 0.5  # the pipeline itself is unchanged
+
+    left, right = _shifted_pair(6, h=48, w=80)
+    got, want = pipe(left, right), fixed(left, right)
+    assert got.working_scale == 1.0 and want.working_scale == 1.0
+    np.testing.assert_array_equal(got.disparity, want.disparity)
+    np.testing.assert_array_equal(got.disparity_right, want.disparity_right)
+    big_left, big_right = _shifted_pair(6, h=96, w=160)
+    assert pipe(big_left, big_right).working_scale == 0.5
+
+    assert PipelineFacts.of(pipe, 48, 80) == PipelineFacts(16, 1.0, 1.0 / 16.0)
+    assert PipelineFacts.of(pipe, 96, 160) == PipelineFacts(8, 0.5, 1.0 / 16.0)
+    pipe.set_input_scale(0.5)
+    assert pipe(left, right).working_scale == 0.5 and PipelineFacts.of(pipe, 48, 80).scale == 0.5
+
+
 @pytest.mark.parametrize("variant", ["full", "wo_comp", "wo_atten", "nonrecurrent"])
 def test_every_lrcr_variant_runs_through_the_pipeline(tmp_path: Path, variant: str) -> None:
     pipe = StereoPipeline.from_model(_lrcr_preset(tmp_path, variant, steps=3))

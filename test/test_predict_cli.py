@@ -65,7 +65,7 @@ def test_round_trip_through_each_format(pair_dir: Path, reference, tmp_path: Pat
     record = json.loads(lines[0])
     assert {"model", "height", "width", "steps", "total_ms"} <= set(record)
     assert record["model"] == "tiny_cli" and (record["height"], record["width"]) == (96, 160)
-    assert record["steps"] == 1 and record["total_ms"] > 0
+    assert record["steps"] == 1 and record["total_ms"] > 0 and record["working_scale"] == 0.5
     assert any(k.endswith("_ms") and k != "total_ms" for k in record)  # per-stage times
     for path, expected in ((out, reference.disparity), (att, reference.attention),
                            (right, reference.disparity_right)):

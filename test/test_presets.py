@@ -72,3 +72,47 @@ def test_default_steps_are_those_of_the_recurrent_module_that_runs() -> None:
     assert default_steps(resolve_model("default")) == 4
     assert default_steps(resolve_model("fast")) == 5
     assert default_steps(resolve_model("mccnn_wta")) == 1
+
+
+def test_small_images_run_at_the_scale_that_gives_them_the_reference_working_pixels(tmp_path: Path) -> None:
+    """``small_images``: an image with fewer pixels than the reference gets the reference's working pixels, in
+    1/16 steps rounded down, between ``scale`` and ``max_scale``; the reference size and larger images keep
+    ``scale``."""
+    default, fast = resolve_model("default"), resolve_model("fast")
+    assert default.small_images == {"max_scale": 1.0, "reference_size": [640, 480]}
+    assert fast.small_images == default.small_images  # inherited
+    assert default.scale_for(480, 640) == 0.75 and default.at_size(480, 640) is default
+    for h, w in ((500, 741), (375, 1242), (450, 600), (2000, 2000)):
+        assert default.scale_for(h, w) == 0.75 and fast.scale_for(h, w) == 0.375
+    # 384x512 has 0.64 of VGA's pixels: 0.75 / 0.8 = 0.9375 exactly; 240x320 would want 1.5, capped at 1
+    assert default.scale_for(384, 512) == 0.9375 and default.scale_for(240, 320) == 1.0
+    assert fast.scale_for(240, 320) == 0.75 and fast.scale_for(288, 384) == 0.625
+    # never more working pixels than the reference's: a size just under VGA rounds down to scale
+    for h, w in ((384, 512), (288, 384), (470, 630), (375, 450)):
+        s = fast.scale_for(h, w)
+        assert (h * s) * (w * s) <= 480 * 0.375 * 640 * 0.375 + 1e-6 and s in {k / 16 for k in range(6, 17)}
+    sized = default.at_size(240, 320)
+    assert sized.scale == 1.0 and sized.num_disparities == 128 and default.num_disparities == 96
+    assert sized.to_dict() | {"scale": 0} == default.to_dict() | {"scale": 0}
+
+    capped = tmp_path / "capped.yaml"
+    capped.write_text("extends: default\nsmall_images: {max_scale: 0.875, reference_size: [1280, 720]}\n")
+    p = resolve_model(str(capped))
+    assert p.scale_for(480, 640) == 0.875 and p.scale_for(720, 1280) == 0.75
+    off = tmp_path / "off.yaml"
+    off.write_text("extends: default\nsmall_images: null\n")
+    assert resolve_model(str(off)).scale_for(24, 32) == 0.75
+
+
+@pytest.mark.parametrize("rule, message", [
+    ("{max_scale: 0.5}", r"max_scale must be in \[scale = 0.75, 1\]"),
+    ("{max_scale: 1.5}", r"max_scale must be in \[scale = 0.75, 1\]"),
+    ("{reference_size: 640x480}", r"reference_size must be \[width, height\]"),
+    ("{reference_size: [640, 0]}", r"reference_size must be \[width, height\]"),
+    ("{up_to: 1.0}", "unknown keys up_to"),
+])
+def test_a_bad_small_images_rule_is_one_error_naming_it(tmp_path: Path, rule: str, message: str) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"extends: default\nsmall_images: {rule}\n")
+    with pytest.raises(InputError, match=message):
+        resolve_model(str(bad))

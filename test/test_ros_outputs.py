@@ -47,9 +47,16 @@ def test_disparity_fields_at_the_working_scale():
     assert odd.max_disparity == pytest.approx(4 / 0.3) and odd.max_pixels == 14
 
 
-def test_pipeline_facts_of_a_pipeline():
-    pipe = SimpleNamespace(preset=SimpleNamespace(num_disparities=8, scale=1.0), working_scale=0.5, delta_d=0.0625)
-    assert PipelineFacts.of(pipe) == TINY
+def test_pipeline_facts_of_a_pipeline_at_an_input_size():
+    sized = {}
+
+    def at_size(height: int, width: int) -> SimpleNamespace:
+        sized["size"] = (height, width)
+        return SimpleNamespace(preset=SimpleNamespace(num_disparities=8, scale=1.0), working_scale=0.5,
+                               delta_d=0.0625)
+
+    assert PipelineFacts.of(SimpleNamespace(at_size=at_size), 20, 40) == TINY
+    assert sized["size"] == (20, 40)
 
 
 def test_disparity_image_numbers_for_a_known_calibration():

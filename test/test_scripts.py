@@ -17,6 +17,20 @@ def test_synthetic_input_errors_reports_each_scene_kind():
     assert "without a match" in proc.stdout and ">2 px: visible" in proc.stdout
 
 
+def test_small_images_reports_each_model_shipped_and_held_at_its_scale():
+    import json
+
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "small_images.py"), "--sizes", "128x86,96x64",
+                           "--runs", "1"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert [r["size"] for r in rows] == ["128x86", "96x64"]
+    for row in rows:
+        assert (row["default"]["working_scale"], row["default held"]["working_scale"]) == (1.0, 0.75)
+        assert (row["fast"]["working_scale"], row["fast held"]["working_scale"]) == (1.0, 0.375)
+        assert all(0 <= row[k]["bad2"] <= 100 for k in ("default", "default held", "fast", "fast held", "sgbm"))
+
+
 def _eval_sets() -> dict[str, list[str]]:
     """scripts/eval_sets.sh read by bash: set name -> its `evaluate` arguments, in the file's order."""
     proc = subprocess.run(["bash", "-c", 'source scripts/eval_sets.sh; for n in "${EVAL_SETS[@]}"; do '

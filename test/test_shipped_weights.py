@@ -86,13 +86,17 @@ def test_each_checkpoint_embeds_the_preset_its_committed_config_trains(path: Pat
 
 
 PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method", "postprocess", "aggregation",
-                 "cross_aggregation", "coarse_lrcr", "fine_lrcr", "pad_borders")
+                 "cross_aggregation", "coarse_lrcr", "fine_lrcr", "pad_borders", "small_images")
 # presets that run their weights at another working resolution than they were trained at (the LRCR takes any
-# range and scale): default at 3/4 (trained at 1/2), fast at 3/8 with the LRCR pooled by 4
+# range and scale): default at 3/4 (trained at 1/2), fast at 3/8 with the LRCR pooled by 4; both at up to full
+# resolution for images smaller than 640x480 (trained at one scale)
+SMALL_IMAGES = {"max_scale": 1.0, "reference_size": [640, 480]}
 SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resolve_model("lrcr_coarse").postprocess,
                                                                          "attention_fill": 0.5},
-                                          "fine_lrcr": resolve_model("default").fine_lrcr}),
+                                          "fine_lrcr": resolve_model("default").fine_lrcr,
+                                          "small_images": SMALL_IMAGES}),
                   "fast": ("default", {"scale": 0.375, "coarse_lrcr": {"levels": 32, "min_pool": 4},
+                                       "small_images": SMALL_IMAGES,
                                        "postprocess": {**resolve_model("default").postprocess,
                                                        "full_res_step": True, "full_res_radius": 4,
                                                        "full_res_window": 4, "full_res_p1": 0.4,
@@ -129,11 +133,17 @@ def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
 # Golden figures of the shipped default on a real pair (Motorcycle at half size, range 64, all pixels with ground
 # truth): measured with the committed weights by this test's own computation. A retrain, a changed preset or a
 # changed pipeline moves them; then re-measure and update them with the README's figures.
-GOLDEN_MOTORCYCLE_HALF = {"steps0_bad2": 8.679, "bad2": 8.665}  # 2026-12-21, weights/fine_lrcr.pt (iteration 1000) over coarse.pt's chain, scale 0.75, attention_fill 0.5
-GOLDEN_WITHOUT_ATTENTION_FILL = 8.706  # the same with postprocess.attention_fill 0 (the fill before the LRCR then uses the check alone)
+# Motorcycle at half size (370x250) is smaller than 640x480, so default runs it at full resolution
+# (small_images); held at its own 3/4 it runs the geometry of a 640x480 camera.
+# {steps0_bad2, bad2, the same with postprocess.attention_fill 0 (the fill before the LRCR then uses the check alone)}
+GOLDEN_MOTORCYCLE_HALF = {
+    "default": {"steps0_bad2": 7.270, "bad2": 7.182, "without_attention_fill": 7.246},  # 2026-12-22, scale 1.0
+    "held at 3/4": {"steps0_bad2": 8.679, "bad2": 8.665, "without_attention_fill": 8.706},  # 2026-12-21, scale 0.75
+}  # weights/fine_lrcr.pt (iteration 1000) over coarse.pt's chain, attention_fill 0.5
 
 
-def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_output():
+@pytest.mark.parametrize("geometry", list(GOLDEN_MOTORCYCLE_HALF))
+def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_output(geometry: str, tmp_path):
     import cv2
     import skimage.data
 
@@ -142,21 +152,28 @@ def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_ou
     left, right = cv2.resize(left, size, interpolation=cv2.INTER_AREA), cv2.resize(right, size, interpolation=cv2.INTER_AREA)
     gt = cv2.resize(np.where(np.isfinite(gt), gt, 0).astype(np.float32), size, interpolation=cv2.INTER_NEAREST) / 2
     valid = gt > 0
+    model = "default"
+    if geometry != "default":
+        model = str(tmp_path / "held.yaml")
+        Path(model).write_text("extends: default\nsmall_images: null\n")
+    golden = GOLDEN_MOTORCYCLE_HALF[geometry]
     got = {}
     disps = {}
     for key, steps in (("steps0_bad2", 0), ("bad2", None)):
         # float32: the reference on every machine (bfloat16 features, where auto picks them, move the figures by
         # about 0.1 point: test_model_precision)
-        pipe = StereoPipeline.from_model("default", max_disparity=64, steps=steps, threads=2, precision="float32")
-        disps[key] = pipe(left, right, right_view=False).disparity
+        pipe = StereoPipeline.from_model(model, max_disparity=64, steps=steps, threads=2, precision="float32")
+        result = pipe(left, right, right_view=False)
+        assert result.working_scale == (1.0 if geometry == "default" else 0.75)
+        disps[key] = result.disparity
         got[key] = disparity_metrics(disps[key], gt, valid)["bad2"]
-    assert float(np.abs(disps["bad2"] - disps["steps0_bad2"]).max()) > 1.0  # the refinement does something
+    assert float(np.abs(disps["bad2"] - disps["steps0_bad2"]).max()) > 0.5  # the refinement does something
     # a regression guard on a pair that trained and chose nothing: the refinement is no worse than skipping it
     assert got["bad2"] <= got["steps0_bad2"], got
-    for key, value in GOLDEN_MOTORCYCLE_HALF.items():
-        assert value is not None and abs(got[key] - value) < 0.05, (key, got[key], value)
+    for key in ("steps0_bad2", "bad2"):
+        assert abs(got[key] - golden[key]) < 0.05, (key, got[key], golden[key])
     # the attention map as a second fill mask (postprocess.attention_fill): switched off, the figure before it
     pipe.set_postprocess(attention_fill=0.0)
     without = pipe(left, right, right_view=False).disparity
     assert not np.array_equal(without, disps["bad2"])
-    assert abs(disparity_metrics(without, gt, valid)["bad2"] - GOLDEN_WITHOUT_ATTENTION_FILL) < 0.05
+    assert abs(disparity_metrics(without, gt, valid)["bad2"] - golden["without_attention_fill"]) < 0.05

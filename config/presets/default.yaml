@@ -9,6 +9,9 @@ extends: lrcr_coarse
 name: default
 description: "default: working-resolution LRCR (T = 4) over the coarse-to-fine read-out of three-quarter-resolution MC-CNN + SGM costs, any range 16..256; trained on real pairs"
 scale: 0.75
+# images with fewer pixels than 640x480 run at a larger scale, up to full resolution: the working pixels of a
+# 640x480 image at 3/4 (so no smaller image takes longer than 640x480 does), spent on resolution (README)
+small_images: {max_scale: 1.0, reference_size: [640, 480]}
 weights: coarse.pt
 # the LRCR's attention as a second fill mask: pixels whose learned error map exceeds 0.5 are refilled with those
 # failing the left-right check (0.5 chosen on realdev among 0.3-0.9 at half resolution; README, research.md)

@@ -11,3 +11,5 @@ scale: 0.375
 coarse_lrcr: {levels: 32, min_pool: 4}
 postprocess: {full_res_step: true, full_res_radius: 4, full_res_window: 4, full_res_p1: 0.4, full_res_p2: 4.0}
 fine_lrcr: null
+# small_images (default's, inherited): images with fewer pixels than 640x480 at a larger scale, up to full
+# resolution, the working pixels of a 640x480 image at 3/8

@@ -64,14 +64,14 @@ def evaluate_bag(bag_path: str | Path, output: str | Path, *, model: str = "defa
         with bag:
             pipe = StereoPipeline.from_model(model, device=device, max_disparity=max_disparity, steps=steps,
                                              threads=threads)
-            fields = disparity_fields(PipelineFacts.of(pipe))
+            fields = disparity_fields(PipelineFacts.of(pipe, *plan.sizes[plan.stamps[0]]))  # the report's
             scores = RunScores(fields.max_disparity, pick_frames(figure_frames, len(plan.stamps)), sgbm)
             staged.work.mkdir(parents=True)
             start = time.perf_counter()
             with BagWriter(staged.work / "bag", storage) as out, \
                     progress_bar(len(plan.stamps), progress, "bag_eval") as bar:
                 for frame in iter_frames(bag, plan):
-                    _evaluate_frame(pipe, fields, frame, topics, scores, out)
+                    _evaluate_frame(pipe, frame, topics, scores, out)
                     bar.update(1)
             wall = time.perf_counter() - start
             if not scores.frames:
@@ -82,9 +82,9 @@ def evaluate_bag(bag_path: str | Path, output: str | Path, *, model: str = "defa
         return finish_run(report, staged, figures)
 
 
-def _evaluate_frame(pipe: Any, fields: Any, frame: Frame, topics: Topics, scores: RunScores, out: BagWriter
-                    ) -> None:
-    """One frame: the pipeline, the node's messages into the output bag, the scores."""
+def _evaluate_frame(pipe: Any, frame: Frame, topics: Topics, scores: RunScores, out: BagWriter) -> None:
+    """One frame: the pipeline, the node's messages into the output bag, the scores (with the disparity fields
+    of the frame's size, as the node's)."""
     t0 = time.perf_counter()
     if frame.error:
         scores.reject(frame, frame.error)
@@ -94,7 +94,9 @@ def _evaluate_frame(pipe: Any, fields: Any, frame: Frame, topics: Topics, scores
     except InputError as exc:
         scores.reject(frame, str(exc))
         return
-    for topic, msg in node_messages(result, PipelineFacts.of(pipe), frame.calibration, frame.stamp,
+    facts = PipelineFacts.of(pipe, *result.disparity.shape[:2])
+    fields = disparity_fields(facts)
+    for topic, msg in node_messages(result, facts, frame.calibration, frame.stamp,
                                     FrameIds(frame.left_frame_id, frame.right_frame_id), topics.namespace):
         out.write(topic, msg, frame.stamp)
     step_maps = [evaluated_disparity(s.disparity, fields) for s in result.steps]

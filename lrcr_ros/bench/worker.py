@@ -122,7 +122,7 @@ def measure_pipeline(job: dict[str, Any]) -> dict[str, Any]:
     stage_ms = {k: round(statistics.median(r.timings.get(k, 0.0) for r in results), 2) for k in stages}
     out = {**_summary(times), **probe.report(), "stage_ms": stage_ms, "steps_run": results[-1].steps_run,
            "preset": pipe.name, "description": pipe.describe(), "method": pipe.preset.method,
-           "learned": pipe.is_learned, "max_disparity": pipe.max_disparity, "scale": float(pipe.preset.scale),
+           "learned": pipe.is_learned, "max_disparity": pipe.max_disparity, "scale": results[-1].working_scale,
            "trained": is_trained(pipe.preset), "precision": pipe.precision,
            "torch_threads": torch.get_num_threads()}
     if str(job.get("device", "cpu")).startswith("cuda"):

@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     h, w = result.disparity.shape
     record = {"model": pipe.name, "description": pipe.describe(), "height": h, "width": w,
               "steps": result.steps_run, "max_disparity": pipe.max_disparity, "precision": pipe.precision,
-              "total_ms": result.timings["total"],
+              "working_scale": result.working_scale, "total_ms": result.timings["total"],
               **{f"{k}_ms": v for k, v in result.timings.items() if k != "total"}}
     print(json.dumps(record))
     return 0

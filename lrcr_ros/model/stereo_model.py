@@ -133,14 +133,16 @@ class StereoModel(nn.Module):
     def num_disparities(self) -> int:
         return self.preset.num_disparities
 
-    def at_range(self, preset: Preset) -> "StereoModel":
+    def at_geometry(self, preset: Preset) -> "StereoModel":
         """This model's weights under ``preset``, the same preset at another range
-        (:meth:`Preset.with_max_disparity`): a shallow copy sharing every module and parameter."""
-        if preset.to_dict() | {"max_disparity": 0} != self.preset.to_dict() | {"max_disparity": 0}:
-            raise ValueError(f"at_range takes the same preset at another range, not {preset.name!r}")
-        ranged = copy.copy(self)
-        ranged.preset = preset
-        return ranged
+        (:meth:`Preset.with_max_disparity`) or working scale (:meth:`Preset.at_size`): a shallow copy sharing
+        every module and parameter."""
+        free = {"max_disparity": 0, "scale": 0}
+        if preset.to_dict() | free != self.preset.to_dict() | free:
+            raise ValueError(f"at_geometry takes the same preset at another range or scale, not {preset.name!r}")
+        moved = copy.copy(self)
+        moved.preset = preset
+        return moved
 
     def volumes(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
         """(B, 1, h, w) standardised images -> both views' (B, D, h, w) cost volumes (one feature pass a view),

@@ -32,10 +32,11 @@ class PipelineFacts:
     delta_d: float
 
     @staticmethod
-    def of(pipeline: Any) -> "PipelineFacts":
-        """Read from a :class:`~lrcr_ros.pipeline.StereoPipeline` (now: ``delta_d`` follows live settings)."""
-        return PipelineFacts(int(pipeline.preset.num_disparities), float(pipeline.working_scale),
-                             float(pipeline.delta_d))
+    def of(pipeline: Any, height: int, width: int) -> "PipelineFacts":
+        """Read from a :class:`~lrcr_ros.pipeline.StereoPipeline` for inputs of ``height`` x ``width`` (the
+        working scale can depend on the size: ``small_images``), now (``delta_d`` follows live settings)."""
+        sized = pipeline.at_size(height, width)
+        return PipelineFacts(int(sized.preset.num_disparities), float(sized.working_scale), float(sized.delta_d))
 
 
 @dataclass(frozen=True)

@@ -456,7 +456,7 @@ class StereoNode(Node):
                                  right=publishers["right/disparity"] is not None,
                                  depth=publishers["depth"] is not None,
                                  points2=publishers["points2"] is not None)
-        outputs = build_outputs(result, calib, PipelineFacts.of(self.pipeline),
+        outputs = build_outputs(result, calib, PipelineFacts.of(self.pipeline, *result.disparity.shape[:2]),
                                 FrameIds(pair.left.header.frame_id, pair.right.header.frame_id), select,
                                 intensity=intensity, points_threshold=float(live["points2_attention_threshold"]))
         for topic, out in outputs.items():

@@ -83,11 +83,13 @@ class RefinementPair:
 
 
 def fine_training_preset(cfg: TrainConfig) -> Preset:
-    """The trained preset, with its working-resolution LRCR set to start from scratch (no weights file)."""
+    """The trained preset, with its working-resolution LRCR set to start from scratch (no weights file), at its
+    own scale for every pair size (``small_images`` is an inference rule: the run captures, validates and its
+    checkpoint runs bare at the preset's ``scale``)."""
     preset = resolve_model(cfg.preset) if isinstance(cfg.preset, str) else Preset.from_dict(dict(cfg.preset))
     if not preset.fine_lrcr:
         raise InputError(f"stage fine_lrcr trains a preset's fine_lrcr block; preset {preset.name!r} has none")
-    return replace(preset, fine_lrcr={**preset.fine_lrcr, "weights": None})
+    return replace(preset, fine_lrcr={**preset.fine_lrcr, "weights": None}, small_images={})
 
 
 def capture_pairs(model: StereoModel, samples: Iterable[tuple[StereoSample, str]]) -> list[RefinementPair]:
@@ -99,7 +101,7 @@ def capture_pairs(model: StereoModel, samples: Iterable[tuple[StereoSample, str]
     pairs = []
     for sample, domain in samples:
         ranged = preset.for_range(int(sample.max_disparity))
-        left, right = StereoPipeline(ranged, model.at_range(ranged)).refinement_inputs(sample.left, sample.right)
+        left, right = StereoPipeline(ranged, model.at_geometry(ranged)).refinement_inputs(sample.left, sample.right)
         h, w = left.disparity.shape[-2:]
         scale = w / sample.left.shape[1]
         gt = cv2.resize(sample.disparity, (w, h), interpolation=cv2.INTER_NEAREST) * scale

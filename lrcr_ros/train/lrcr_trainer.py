@@ -115,7 +115,8 @@ class StepDisparities(torch.nn.Module):
 
 
 def training_preset(cfg: TrainConfig) -> Preset:
-    """The preset being trained: the configured one with the run's name, LRCR overrides, variant and steps."""
+    """The preset being trained: the configured one with the run's name, LRCR overrides, variant and steps, at
+    its own scale for every pair size (``small_images`` is an inference rule; see :func:`fine_training_preset`)."""
     if isinstance(cfg.preset, dict):
         preset = Preset.from_dict({"name": cfg.name, **cfg.preset}, source="<train config>")
     else:
@@ -128,7 +129,7 @@ def training_preset(cfg: TrainConfig) -> Preset:
     lrcr["steps"] = cfg.steps  # the checkpoint's default number of steps is the one it was trained with
     variant = lrcr.get("variant", "full")
     description = f"{preset.description}; trained by lrcr_ros train ({cfg.stage}, variant {variant})"
-    return replace(preset, name=cfg.name, description=description, lrcr=lrcr, weights=None)
+    return replace(preset, name=cfg.name, description=description, lrcr=lrcr, weights=None, small_images={})
 
 
 def make_samples(cfg: TrainConfig, preset: Preset, n: int, seed: int, rank: int = 0, loss_pixels: str = "all"):
@@ -183,7 +184,7 @@ def real_pair_set(model: StereoModel, preset: Preset, spec: dict) -> VolumeSet |
     for i in range(len(folder)):
         sample = folder[i]
         ranged = preset.for_range(int(sample.max_disparity))
-        items += volumes_of(model.at_range(ranged), [sample], 0.0, np.random.default_rng(0)) * repeats
+        items += volumes_of(model.at_geometry(ranged), [sample], 0.0, np.random.default_rng(0)) * repeats
     return VolumeSet(items)
 
 
@@ -217,7 +218,7 @@ def real_validation(model: StereoModel, preset: Preset, steps: int) -> dict[str,
     was_training = model.training
     model.eval()
     # a shallow copy: the pipeline sets its number format (precision auto) on its model, not on the one training
-    pipe = StereoPipeline(preset, model.at_range(preset), device=str(next(model.parameters()).device))
+    pipe = StereoPipeline(preset, model.at_geometry(preset), device=str(next(model.parameters()).device))
     pipe.set_steps(steps)
     pipe.early_exit = None
     result = pipe(left, right, right_view=False)
@@ -262,7 +263,7 @@ def pairs_validation(model: StereoModel, preset: Preset, steps: int, folder: Pai
         sample = folder[i]
         ranged = preset.for_range(int(sample.max_disparity))
         # a shallow copy at the pair's range, with its own number format (the training model stays float32)
-        pipe = StereoPipeline(ranged, model.at_range(ranged), device=str(next(model.parameters()).device))
+        pipe = StereoPipeline(ranged, model.at_geometry(ranged), device=str(next(model.parameters()).device))
         pipe.set_steps(steps)
         pipe.early_exit = None
         result = pipe(sample.left, sample.right, right_view=False)
