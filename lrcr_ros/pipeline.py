@@ -358,7 +358,8 @@ class StereoPipeline:
 
     def refinement_inputs(self, left: np.ndarray, right: np.ndarray, channel_order: str = "rgb"
                           ) -> tuple[FineView, FineView]:
-        """A pair -> the working-resolution LRCR's inputs (what it refines at inference): its training data."""
+        """A pair -> the working-resolution LRCR's inputs at this pipeline's own scale (what it refines at
+        inference, for a pair of a size :meth:`at_size` leaves as it is): its training data."""
         tl, tr, _ = self.prepare(left, right, channel_order)
         with torch.no_grad():
             vol_l, vol_r, feats, guides = self._volumes(tl, tr, {})
