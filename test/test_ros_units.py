@@ -12,7 +12,8 @@ from lrcr_ros.errors import InputError
 from lrcr_ros.ros.diagnostics import NodeStats, Throttle, key_values, status_level
 from lrcr_ros.ros.disparity_fields import (StereoCalibration, disparity_range, invalid_value, mark_invalid,
                                            valid_window)
-from lrcr_ros.ros.image_codec import ImageError, decode_compressed_image, decode_image, decode_image_message
+from lrcr_ros.ros.image_codec import (ImageError, compressed_image_size, decode_compressed_image, decode_image,
+                                     decode_image_message)
 from lrcr_ros.ros.stereo_node import silence_hint
 from lrcr_ros.ros.params import STATIC_PARAMS, ParamSpec, live_params
 from lrcr_ros.ros.sync import StereoSynchronizer
@@ -368,6 +369,24 @@ def test_compressed_images_decode_like_image_transport_writes_them():
     raw = Image(height=6, width=5, encoding="bgr8", step=15)
     raw.data = bgr.tobytes()
     assert np.array_equal(decode_image_message(raw).pixels, bgr)
+
+
+def test_compressed_image_size_is_read_from_the_header():
+    import cv2
+
+    rng = np.random.default_rng(1)
+    for shape in ((6, 5, 3), (37, 81), (480, 640, 3)):
+        image = rng.integers(0, 256, shape, dtype=np.uint8)
+        for ext, flags in ((".png", []), (".jpg", []), (".jpg", [cv2.IMWRITE_JPEG_PROGRESSIVE, 1])):
+            data = cv2.imencode(ext, image, flags)[1]
+            assert compressed_image_size(data.tobytes()) == shape[:2], (ext, flags, shape)
+            assert compressed_image_size(data) == shape[:2]  # a message's data as a numpy array
+    depth16 = cv2.imencode(".png", rng.integers(0, 65536, (4, 7), dtype=np.uint16))[1].tobytes()
+    assert compressed_image_size(depth16) == (4, 7)
+    jpeg = cv2.imencode(".jpg", rng.integers(0, 256, (9, 11), dtype=np.uint8))[1].tobytes()
+    # not PNG or JPEG, cut before the frame header, or a JPEG whose first segment is broken: unknown (decode)
+    for data in (b"", b"\x89PNG garbage", b"GIF89a....", jpeg[:4], b"\xff\xd8\x00\x00", b"\xff\xd8\xff\xe0\x00\x01"):
+        assert compressed_image_size(data) is None, data
 
 
 def test_valid_window_views_and_disparity_range():

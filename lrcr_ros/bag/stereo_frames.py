@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..ros.disparity_fields import StereoCalibration, calibration_for_images
-from ..ros.image_codec import decode_image_message
+from ..ros.image_codec import compressed_image_size, decode_image_message
 from ..ros.rectify import Rectifier
 from . import messages as M
 from .bag_reader import BagSource, open_bag
@@ -182,15 +182,17 @@ class FramePlan:
 
 
 def _header_and_size(raw: bytes, msgtype: str) -> tuple[int, int, int]:
-    """(stamp, height, width); a CompressedImage is decoded for its size (one that does not decode is 0 x 0,
-    and its frame fails in pass 2 with the decoder's message)."""
+    """(stamp, height, width); a CompressedImage's size comes from its PNG or JPEG header, else from decoding it
+    (one that does not decode is 0 x 0, and its frame fails in pass 2 with the decoder's message)."""
     msg = M.deserialize(raw, msgtype)
     if msgtype == M.COMPRESSED_IMAGE:
-        try:
-            h, w = decode_image_message(msg).pixels.shape[:2]
-        except InputError:
-            h = w = 0
-        return M.stamp_ns(msg.header), int(h), int(w)
+        size = compressed_image_size(msg.data)
+        if size is None:
+            try:
+                size = decode_image_message(msg).pixels.shape[:2]
+            except InputError:
+                size = (0, 0)
+        return M.stamp_ns(msg.header), int(size[0]), int(size[1])
     image = msg.image if msgtype == M.DISPARITY else msg
     return M.stamp_ns(msg.header), int(image.height), int(image.width)
 

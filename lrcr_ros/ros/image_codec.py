@@ -120,6 +120,43 @@ def decode_compressed_image(fmt: str, data: bytes | bytearray | memoryview | np.
     return DecodedImage(pixels, "gray" if pixels.ndim == 2 else "bgr")
 
 
+# JPEG start-of-frame markers (baseline, extended, progressive, lossless, arithmetic): the frame's size follows
+_JPEG_SOF = frozenset({0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF})
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def compressed_image_size(data: bytes | bytearray | memoryview | np.ndarray) -> tuple[int, int] | None:
+    """(height, width) of PNG or JPEG bytes read from their header (PNG's IHDR, JPEG's start-of-frame segment)
+    without decoding the pixels; None when the header is not one of those or is cut short (decode to know)."""
+    head = bytes(memoryview(_bytes(data))[:65536])
+    if head.startswith(_PNG_SIGNATURE) and head[12:16] == b"IHDR" and len(head) >= 24:
+        width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+        return (height, width) if height and width else None
+    if not head.startswith(b"\xff\xd8"):
+        return None
+    i = 2
+    while i + 4 <= len(head):
+        if head[i] != 0xFF:
+            return None
+        marker = head[i + 1]
+        if marker == 0xFF:  # fill byte before a marker
+            i += 1
+            continue
+        if marker in (0x01, *range(0xD0, 0xD8)):  # markers without a length
+            i += 2
+            continue
+        length = int.from_bytes(head[i + 2:i + 4], "big")
+        if marker in _JPEG_SOF:
+            if i + 9 > len(head):
+                return None
+            height, width = int.from_bytes(head[i + 5:i + 7], "big"), int.from_bytes(head[i + 7:i + 9], "big")
+            return (height, width) if height and width else None
+        if marker == 0xDA or length < 2:  # scan data before any frame header, or a broken segment
+            return None
+        i += 2 + length
+    return None
+
+
 def is_compressed(msg: Any) -> bool:
     """A sensor_msgs/CompressedImage (it has ``format`` and no ``encoding``)."""
     return hasattr(msg, "format") and not hasattr(msg, "encoding")
