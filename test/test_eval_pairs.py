@@ -55,7 +55,7 @@ def test_pair_range_rounds_up_with_a_margin_and_stays_in_limits() -> None:
     assert pair_range(14.0, 384) == 32  # 14 + 8 -> 32
     assert pair_range(69.8, 1226) == 80
     assert pair_range(225.0, 1390) == 240
-    assert pair_range(400.0, 2000) == 256
+    assert pair_range(400.0, 2000) == 416 and pair_range(600.0, 2000) == 512  # the any-range presets' limits
     assert pair_range(60.0, 70) == 64  # below the width
     assert pair_range(1.0, 1000) == 16
     assert guess_domain("KITTI2015_x") == "kitti" and guess_domain("eth3d_z") == "eth3d"

@@ -152,8 +152,8 @@ def test_a_range_out_of_limits_or_wider_than_the_image_is_one_clear_error(pair_d
     preset = _coarse_preset(tmp_path)
     base = ["--left", str(pair_dir / "left.png"), "--right", str(pair_dir / "right.png"),
             "--output", str(tmp_path / "d.npy"), "--model", str(preset)]
-    _assert_one_line_error(_predict(*base, "--max-disparity", "8"), "16..256", "8")
-    _assert_one_line_error(_predict(*base, "--max-disparity", "300"), "16..256")
+    _assert_one_line_error(_predict(*base, "--max-disparity", "8"), "16..512", "8")
+    _assert_one_line_error(_predict(*base, "--max-disparity", "600"), "16..512")
     _assert_one_line_error(_predict(*base, "--max-disparity", "160"), "max_disparity 160", "width 160")
     _assert_one_line_error(_predict(*base, "--steps", "-1"), "steps")
     assert not (tmp_path / "d.npy").exists()

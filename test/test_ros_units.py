@@ -244,7 +244,7 @@ def test_param_specs_check_ranges_and_choices():
     live = {s.name: s for s in live_params(4, pp)}
     assert live["steps"].default == 4 and live["steps"].live
     assert live["steps"].check(0) is None and live["steps"].check(-1) is not None  # 0: the refinement skipped
-    assert specs["max_disparity"].check(256) is None and specs["max_disparity"].check(300) is not None
+    assert specs["max_disparity"].check(512) is None and specs["max_disparity"].check(513) is not None
     assert live["postprocess.median"].default is False
     assert live["postprocess.full_res_step"].default is False and live["postprocess.full_res_step"].live
     from lrcr_ros.presets import resolve_model

@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -117,6 +119,26 @@ def test_coarse_oracle_reports_every_variant_and_its_steps0_is_the_pipelines(tmp
     # the truth as the coarse disparity helps on these synthetic pairs (without the fill's overwriting)
     assert rows["oracle radius=0 no fill"]["geometric_mean"] < rows["steps=0 no fill"]["geometric_mean"]
     assert np.isfinite([v["geometric_mean"] for v in rows.values()]).all()
+
+
+def test_wide_ranges_runs_a_pair_enlarged_past_256_at_its_range_and_at_256(tmp_path):
+    import json
+
+    from pairs_fixture import write_pair
+
+    gt = write_pair(tmp_path / "mb_pair", 1)
+    factor = 12.0
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "wide_ranges.py"), "--root", str(tmp_path),
+                           "--pairs", f"mb_pair:{factor}", "--models", "fast", "--threads", "1"],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (row,) = [json.loads(line) for line in proc.stdout.splitlines()]
+    reach = row["range"]  # the enlarged truth's largest + 8, rounded up to 16 (nearest-neighbour enlarging)
+    assert 256 < reach <= np.ceil((np.nanmax(gt) * factor + 8) / 16) * 16
+    assert row["size"] == "1152x576" and row["domain"] == "middlebury"
+    assert row["fast@256"]["working_scale"] == 0.375
+    assert row["fast@%d" % reach]["working_scale"] == int(0.375 * 256 / reach * 16) / 16
+    assert all(0 <= row[k] <= 100 for k in ("sgbm@256", f"sgbm@{reach}"))
 
 
 def test_ship_fine_run_copies_a_runs_checkpoint_logs_and_curves_and_refuses_a_run_without_a_best(tmp_path):

@@ -1,6 +1,6 @@
 # The latency preset: the coarse-to-fine LRCR (T = 5) of default's weights file over MC-CNN + SGM costs at 3/8 of the input
 # resolution, the LRCR on that volume pooled by 4 (min_pool 4: 1/10.7 of the input for range 128), any range
-# 16..256, then the full-resolution sub-pixel step (ZNCC within +-4 px of the upsampled disparity, the offsets'
+# 16..512, then the full-resolution sub-pixel step (ZNCC within +-4 px of the upsampled disparity, the offsets'
 # costs aggregated by SGM: lrcr_ros/model/full_res_step.py). The scale and pooling were chosen on the 17 realdev
 # pairs under the 0.3 s budget at 640x480, the step's radius and window too (docs/research.md); on default's
 # output the step does not help and is off. The working-resolution LRCR does not fit the budget: off.

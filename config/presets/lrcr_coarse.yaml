@@ -2,7 +2,7 @@
 # config/train/coarse_stage1.yaml and coarse_stage2.yaml at this half resolution, then default runs it at 3/4 and
 # fast at 3/8). Pretrained MC-CNN fast costs at half resolution with
 # as many levels as the range needs there, SGM (4 paths); the LRCR refines that volume pooled by 2 or more
-# (lrcr_ros/model/coarse.py) to 32 levels, so one set of weights serves any range from 16 to 256 px; the refined
+# (lrcr_ros/model/coarse.py) to 32 levels, so one set of weights serves any range from 16 to 512 px; the refined
 # coarse disparity is read back into the half-resolution volume (best cost within +-f levels, parabola sub-pixel).
 # The ConvLSTM also sees each view's MC-CNN features at its resolution (context_channels: 64), computed once per
 # frame with the volume's part of its first convolution: where the costs are ambiguous it sees which pixels look alike.

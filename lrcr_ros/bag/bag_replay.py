@@ -47,7 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="do not start a stereo_node: replay into the one already running in --node-namespace")
     p.add_argument("--model", default="default", help="preset, preset .yaml or .pt for the node bag_replay starts")
     p.add_argument("--steps", type=int, help="recurrent steps T of the started node")
-    p.add_argument("--max-disparity", type=int, help="disparity range of the started node, 16..256 (default, fast, "
+    p.add_argument("--max-disparity", type=int, help="disparity range of the started node, 16..512 (default, fast, "
                                                      "WTA presets)")
     p.add_argument("--threads", type=int, help="torch CPU threads of the started node")
     p.add_argument("--device", default="cpu", help="device of the started node (cpu, cuda)")

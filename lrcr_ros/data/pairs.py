@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..presets import RANGE_LIMITS
 from .formats import read_image, read_pfm
 from .sample import StereoSample
 
@@ -42,7 +43,7 @@ def guess_domain(name: str) -> str:
     return "unknown"
 
 
-def pair_range(max_true_disparity: float, width: int, limits: tuple[int, int] = (16, 256)) -> int:
+def pair_range(max_true_disparity: float, width: int, limits: tuple[int, int] = RANGE_LIMITS) -> int:
     """The disparity range a pair is run at: its largest true disparity plus a margin of 8 px, rounded up to a
     multiple of 16, within ``limits`` and below the image width."""
     lo, hi = limits

@@ -13,6 +13,7 @@ from typing import Any
 from ..errors import InputError
 from ..model.postprocess import LR_FILLS
 from ..model.precision import PRECISION_HELP, PRECISIONS
+from ..presets import RANGE_LIMITS
 
 INPUT_QOS_CHOICES = ("sensor_data", "reliable")
 IMAGE_TRANSPORTS = ("raw", "compressed")
@@ -45,9 +46,10 @@ STATIC_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("model", "default", "preset name (default, fast, mccnn_wta, ...), a preset .yaml file or a .pt "
               "checkpoint"),
     ParamSpec("device", "cpu", "torch device: cpu, cuda or cuda:N"),
-    ParamSpec("max_disparity", 0, "disparity search range in input pixels, 16..256; 0 keeps the model's "
-              "(default, fast and the WTA presets take any range; the paper presets keep theirs)",
-              int_range=(0, 256)),
+    ParamSpec("max_disparity", 0, "disparity search range in input pixels, 16..512 (over 256 at a smaller working "
+              "scale); 0 keeps the model's (default, fast and the WTA presets take any range; the paper presets "
+              "keep theirs)",
+              int_range=(0, RANGE_LIMITS[1])),
     ParamSpec("threads", 0, "torch CPU threads; 0 keeps torch's default", int_range=(0, 256)),
     ParamSpec("precision", "auto", PRECISION_HELP, choices=PRECISIONS),
     ParamSpec("input_scale", 1.0, "downscale factor applied to the input images before inference; outputs are "

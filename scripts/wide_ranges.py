@@ -1,0 +1,74 @@
+"""What ranges over 256 px buy: real pairs enlarged until their disparities pass 256 (docs/research.md).
+
+Each ``NAME:FACTOR`` is a pair of a pairs folder (default ``../shared/realdev``) enlarged by FACTOR (bicubic; its
+ground truth by nearest neighbour, times FACTOR): a camera of FACTOR times the resolution, with the same
+scene. Each is run at its own range (largest true disparity + 8, rounded up to 16: over 256) and, as before
+ranges over 256 were taken, capped at 256, by ``default`` and ``fast`` (a range over 256 works at a smaller
+scale, ``Preset.scale_for``) and by StereoSGBM. One JSON line per pair: the share of pixels with ground truth
+beyond 256, each model's working scale, headline error (the domain's: Middlebury bad-2, Scene Flow bad-1, in
+the enlarged pair's pixels) and seconds.
+
+    .venv/bin/python scripts/wide_ranges.py [--pairs sceneflow_ft3d_TRAIN_A_0000_0006:2,...] [--root DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import cv2
+import numpy as np
+import torch
+
+from lrcr_ros.data.pairs import PairFolder, pair_range
+from lrcr_ros.eval.pairs import headline_error
+from lrcr_ros.eval.sgbm import sgbm_disparity
+from lrcr_ros.pipeline import StereoPipeline
+
+PAIRS = "sceneflow_ft3d_TRAIN_A_0000_0006:2,sceneflow_ft3d_A0032_0006:2,sceneflow_ft3d_dmbdemo_4:2.5"
+
+
+def enlarged(sample, factor: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A pair and its ground truth enlarged by ``factor``: (left, right, truth in the new pixels, valid)."""
+    h, w = sample.left.shape[:2]
+    size = (int(round(w * factor)), int(round(h * factor)))
+    left, right = (cv2.resize(im, size, interpolation=cv2.INTER_CUBIC) for im in (sample.left, sample.right))
+    truth = cv2.resize(sample.disparity, size, interpolation=cv2.INTER_NEAREST) * factor
+    valid = cv2.resize(sample.valid.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
+    return left, right, truth, valid
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", default=PAIRS)
+    ap.add_argument("--root", default="../shared/realdev")
+    ap.add_argument("--models", default="default,fast")
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
+    wanted = [(item.split(":")[0], float(item.split(":")[1])) for item in args.pairs.split(",")]
+    folder = PairFolder(args.root, [name for name, _ in wanted])
+    index = {folder.entries[i].name: i for i in range(len(folder))}
+    for name, factor in wanted:
+        i = index[name]
+        domain = folder.domain(i)
+        left, right, truth, valid = enlarged(folder[i], factor)
+        reach = pair_range(float(truth[valid].max()), left.shape[1])
+        row = {"pair": name, "factor": factor, "size": f"{left.shape[1]}x{left.shape[0]}", "domain": domain,
+               "range": reach, "beyond_256_pct": round(100.0 * float((truth[valid] > 256).mean()), 2)}
+        for d in (256, reach):
+            row[f"sgbm@{d}"] = round(headline_error(domain, sgbm_disparity(left, right, d), truth, valid), 2)
+        for model in args.models.split(","):
+            for d in (256, reach):
+                pipe = StereoPipeline.from_model(model, max_disparity=d)
+                t0 = time.perf_counter()
+                result = pipe(left, right, right_view=False)
+                row[f"{model}@{d}"] = {"working_scale": result.working_scale,
+                                       "error": round(headline_error(domain, result.disparity, truth, valid), 2),
+                                       "seconds": round(time.perf_counter() - t0, 2)}
+        print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
