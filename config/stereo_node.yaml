@@ -7,7 +7,7 @@
     # model: a preset name (default, fast, mccnn_wta, ...), a preset .yaml file or a .pt checkpoint
     model: default
     device: cpu                 # cpu, cuda or cuda:N
-    max_disparity: 0            # 16..512 input px (over 256: a smaller working scale); 0: the model's range (default, fast and WTA presets take any range)
+    max_disparity: 0            # 16..512 input px; 0: the model's range (default, fast and WTA presets take any range)
     threads: 0                  # torch CPU threads; 0: torch's default
     precision: auto             # cost network features: auto (bfloat16 on AVX-512 BF16 CPUs / bf16 GPUs), float32, bfloat16, int8 (CPU)
     input_scale: 1.0            # 0.1..1: downscale the inputs before inference (outputs stay at input size)

@@ -181,9 +181,8 @@ class StereoPipeline:
 
     def at_size(self, height: int, width: int) -> "StereoPipeline":
         """This pipeline for inputs of ``height`` x ``width``: itself, or where the preset's ``small_images``
-        raises the working scale of such an image, or a range wider than 256 px lowers it
-        (:meth:`Preset.scale_for`), a shallow copy at that scale sharing the weights and the settings of this
-        call. ``__call__`` runs each pair through it."""
+        raises the working scale of such an image (:meth:`Preset.scale_for`), a shallow copy at that scale
+        sharing the weights and the settings of this call. ``__call__`` runs each pair through it."""
         preset = self.preset.at_size(height, width)
         if preset is self.preset:
             return self

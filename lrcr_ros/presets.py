@@ -23,16 +23,9 @@ from .errors import InputError
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 WEIGHTS_DIR = PACKAGE_DIR / "weights"
-RANGE_LIMITS = (16, 512)  # the disparity ranges every any-range preset takes (max_disparity, input pixels)
-# any-range presets run ranges up to this at their own scale; a wider range works at scale * FULL_SCALE_RANGE /
-# range (Preset.scale_for), so its working levels stay those of this range, the widest the weights were chosen at
-FULL_SCALE_RANGE = 256
+# the disparity ranges every any-range preset takes (max_disparity, input pixels), all at the preset's scale
+RANGE_LIMITS = (16, 512)
 SMALL_IMAGE_REFERENCE = (640, 480)  # small_images.reference_size when a preset leaves it out (width, height)
-
-
-def _sixteenths(scale: float) -> float:
-    """``scale`` rounded down to a multiple of 1/16 (working scales on one grid: fewer distinct geometries)."""
-    return math.floor(scale * 16.0 + 1e-9) / 16.0
 
 
 def config_dir() -> Path:
@@ -112,29 +105,22 @@ class Preset:
             raise InputError(f"{where}.reference_size must be [width, height] in pixels, got {size!r}")
 
     def scale_for(self, height: int, width: int) -> float:
-        """The working scale of an input of ``height`` x ``width`` at this preset's range: ``scale``, or
-
-        - for an image with fewer pixels than ``small_images.reference_size``, the scale that gives it the
-          reference's working pixels, rounded down to a multiple of 1/16 and at most ``small_images.max_scale``
-          (so no image smaller than the reference works on more pixels than the reference does, and small images
-          use that budget for resolution);
-        - for a range wider than :data:`FULL_SCALE_RANGE` (any-range presets), that scale times
-          ``FULL_SCALE_RANGE / max_disparity``, rounded down to a multiple of 1/16 (at least 1/16): the working
-          levels stay at most those of a 256 px range, and so do the volume's memory and time.
-
-        Meant for the preset as configured, not for a copy :meth:`at_size` returned."""
-        scale = float(self.scale)
-        if self.small_images:
-            ref_w, ref_h = self.small_images.get("reference_size", SMALL_IMAGE_REFERENCE)
-            wanted = scale * math.sqrt(ref_w * ref_h / max(1, int(height) * int(width)))
-            scale = min(float(self.small_images.get("max_scale", 1.0)), max(scale, _sixteenths(wanted)))
-        if self.any_range and int(self.max_disparity) > FULL_SCALE_RANGE:
-            scale = max(1.0 / 16.0, _sixteenths(scale * FULL_SCALE_RANGE / int(self.max_disparity)))
-        return scale
+        """The working scale of an input of ``height`` x ``width``: ``scale``, or for an image with fewer pixels
+        than ``small_images.reference_size`` the scale that gives it the reference's working pixels, rounded
+        down to a multiple of 1/16 and at most ``small_images.max_scale``. So no image smaller than the
+        reference works on more pixels than the reference does, and small images use that budget for
+        resolution. Meant for the preset as configured, not for a copy :meth:`at_size` returned."""
+        base = float(self.scale)
+        if not self.small_images:
+            return base
+        ref_w, ref_h = self.small_images.get("reference_size", SMALL_IMAGE_REFERENCE)
+        wanted = base * math.sqrt(ref_w * ref_h / max(1, int(height) * int(width)))
+        top = float(self.small_images.get("max_scale", 1.0))
+        return min(top, max(base, math.floor(wanted * 16.0 + 1e-9) / 16.0))
 
     def at_size(self, height: int, width: int) -> "Preset":
-        """This preset at the working scale of an input of ``height`` x ``width`` at its range
-        (:meth:`scale_for`): itself, or a copy with that ``scale``."""
+        """This preset at the working scale of an input of ``height`` x ``width`` (:meth:`scale_for`): itself,
+        or a copy with that ``scale``."""
         scale = self.scale_for(height, width)
         return self if scale == float(self.scale) else replace(self, scale=scale)
 

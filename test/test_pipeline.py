@@ -250,21 +250,20 @@ def test_max_disparity_override(tmp_path: Path, wta_pipe) -> None:
         StereoPipeline.from_model(_write_preset(tmp_path, "tiny"), max_disparity=600)
 
 
-def test_a_range_wider_than_256_works_at_a_smaller_scale_and_reaches_its_far_disparities(tmp_path: Path) -> None:
-    """Range 300 at scale 0.5: the pair works at 0.5 * 256 / 300 -> 3/8, with the levels of range 256 there,
-    and finds a plane at 280 px that range 256 cannot reach; the node's numbers follow that scale."""
+def test_a_range_wider_than_256_reaches_its_far_disparities(tmp_path: Path) -> None:
+    """Range 300 at the preset's scale 0.5 (150 working levels) finds a plane at 280 px that range 256 cannot
+    reach; the node's numbers follow the range."""
     from lrcr_ros.ros.outputs import PipelineFacts
 
     wide = StereoPipeline.from_model(_write_preset(tmp_path, "tiny"), max_disparity=300, precision="float32")
     capped = StereoPipeline.from_model(_write_preset(tmp_path, "tiny"), max_disparity=256, precision="float32")
     left, right = _shifted_pair(280, h=48, w=480)
     got = wide(left, right)
-    assert got.working_scale == 0.375 and got.disparity.shape == (48, 480)
-    assert wide.at_size(48, 480).preset.num_disparities == 113 <= capped.preset.num_disparities == 128
+    assert got.working_scale == 0.5 and got.disparity.shape == (48, 480) and wide.preset.num_disparities == 150
     interior = got.disparity[12:-12, 292:-12]
     assert float((np.abs(interior - 280) < 1).mean()) > 0.95
     assert float((np.abs(capped(left, right).disparity[12:-12, 292:-12] - 280) < 1).mean()) < 0.05
-    assert PipelineFacts.of(wide, 48, 480) == PipelineFacts(113, 0.375, 1.0 / 16.0)
+    assert PipelineFacts.of(wide, 48, 480) == PipelineFacts(150, 0.5, 1.0 / 16.0)
 
 
 def test_postprocess_switches_change_the_output(tmp_path: Path, motorcycle_small) -> None:

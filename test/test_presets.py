@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from lrcr_ros.errors import InputError
-from lrcr_ros.presets import FULL_SCALE_RANGE, RANGE_LIMITS, resolve_model
+from lrcr_ros.presets import RANGE_LIMITS, resolve_model
 
 
 def test_extends_merges_mappings_key_by_key_and_replaces_the_rest(tmp_path: Path) -> None:
@@ -104,31 +104,21 @@ def test_small_images_run_at_the_scale_that_gives_them_the_reference_working_pix
     assert resolve_model(str(off)).scale_for(24, 32) == 0.75
 
 
-def test_ranges_wider_than_256_work_at_a_smaller_scale_with_the_levels_of_256() -> None:
-    """An any-range preset takes 16..512; over 256 px it works at scale * 256 / range in 1/16 steps rounded
-    down (at least 1/16), so its working levels never exceed those of range 256; 256 and below keep ``scale``."""
-    default, fast, wta = resolve_model("default"), resolve_model("fast"), resolve_model("mccnn_wta")
-    assert RANGE_LIMITS == (16, 512) and FULL_SCALE_RANGE == 256
-    for preset in (default, fast, wta):
-        assert preset.with_max_disparity(256).scale_for(1080, 1920) == preset.scale
-        assert preset.with_max_disparity(512).scale_for(1080, 1920) == preset.scale / 2
-    wide = default.with_max_disparity(320)
-    assert wide.scale_for(1080, 1920) == 0.5625  # 0.75 * 0.8 = 0.6, rounded down to 9/16
-    assert default.with_max_disparity(257).scale_for(1080, 1920) == 0.6875  # 0.747 -> 11/16
-    assert fast.with_max_disparity(320).scale_for(1080, 1920) == 0.25  # 0.3 -> 4/16
-    for d in range(257, 513, 7):
-        for p in (default, fast):
-            ranged = p.with_max_disparity(d)
-            sized = ranged.at_size(1080, 1920)
-            assert sized.num_disparities <= p.with_max_disparity(256).num_disparities
-            assert sized.scale >= 1 / 16 and (sized.scale * 16).is_integer()
-    # a small image with a wide range: small_images' larger scale first, then the range's factor
-    # (240x560: small_images gives 1.0; range 320 then 0.8 -> 3/4, 240 levels, not more than 256's 256 there)
-    assert default.with_max_disparity(320).scale_for(240, 560) == 0.75
-    assert default.with_max_disparity(320).at_size(240, 560).num_disparities == 240
-    assert default.with_max_disparity(256).at_size(240, 560).num_disparities == 256
-    paper = resolve_model("lrcr_full")
-    assert not paper.any_range and paper.scale_for(1080, 1920) == paper.scale  # fixed-range presets: no rule
+def test_any_range_presets_take_16_to_512_at_their_own_scale() -> None:
+    """Ranges up to 512 run at the preset's scale (a coarser one loses more on images whose disparities stay
+    far below the range than it gains: docs/research.md), with ``ceil(range * scale)`` working levels, pooled
+    for the coarse LRCR to at most its 32 levels."""
+    from lrcr_ros.model.coarse import CoarseConfig
+
+    default, fast = resolve_model("default"), resolve_model("fast")
+    assert RANGE_LIMITS == (16, 512)
+    for preset in (default, fast, resolve_model("mccnn_wta")):
+        wide = preset.with_max_disparity(512)
+        assert wide.scale_for(1080, 1920) == preset.scale
+        assert wide.num_disparities == 512 * preset.scale
+    coarse = CoarseConfig.from_dict(default.coarse_lrcr)
+    assert coarse.pool_factor(default.with_max_disparity(512).num_disparities) == 16  # 384 levels -> 24
+    assert coarse.pool_factor(default.with_max_disparity(256).num_disparities) == 8
     with pytest.raises(InputError, match="16..512"):
         default.with_max_disparity(513)
 

@@ -121,7 +121,7 @@ def test_coarse_oracle_reports_every_variant_and_its_steps0_is_the_pipelines(tmp
     assert np.isfinite([v["geometric_mean"] for v in rows.values()]).all()
 
 
-def test_wide_ranges_runs_a_pair_enlarged_past_256_at_its_range_and_at_256(tmp_path):
+def test_wide_ranges_runs_a_pair_enlarged_past_256_at_its_range_and_at_256_and_motorcycle(tmp_path):
     import json
 
     from pairs_fixture import write_pair
@@ -129,16 +129,19 @@ def test_wide_ranges_runs_a_pair_enlarged_past_256_at_its_range_and_at_256(tmp_p
     gt = write_pair(tmp_path / "mb_pair", 1)
     factor = 12.0
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "wide_ranges.py"), "--root", str(tmp_path),
-                           "--pairs", f"mb_pair:{factor}", "--models", "fast", "--threads", "1"],
+                           "--pairs", f"mb_pair:{factor}", "--models", "fast", "--threads", "1",
+                           "--motorcycle-ranges", "96"],
                           capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    (row,) = [json.loads(line) for line in proc.stdout.splitlines()]
+    row, motorcycle = [json.loads(line) for line in proc.stdout.splitlines()]
     reach = row["range"]  # the enlarged truth's largest + 8, rounded up to 16 (nearest-neighbour enlarging)
     assert 256 < reach <= np.ceil((np.nanmax(gt) * factor + 8) / 16) * 16
     assert row["size"] == "1152x576" and row["domain"] == "middlebury"
     assert row["fast@256"]["working_scale"] == 0.375
-    assert row["fast@%d" % reach]["working_scale"] == int(0.375 * 256 / reach * 16) / 16
+    assert row[f"fast@{reach}"]["working_scale"] == 0.375  # every range at the preset's scale
     assert all(0 <= row[k] <= 100 for k in ("sgbm@256", f"sgbm@{reach}"))
+    assert motorcycle["pair"] == "motorcycle" and motorcycle["range"] == 96
+    assert 0 < motorcycle["fast"]["error"] < 30 and 0 < motorcycle["sgbm"] < 30  # Motorcycle bad-2: about 9-12
 
 
 def test_ship_fine_run_copies_a_runs_checkpoint_logs_and_curves_and_refuses_a_run_without_a_best(tmp_path):

@@ -3,12 +3,11 @@
 # of lrcr_coarse.yaml, whose coarse LRCR the default does not run: on realdev it made the read-out 2.5 % worse);
 # the left-right fill; then the working-resolution LRCR (fine_lrcr: two stacked ConvLSTMs and a comparative
 # branch, both views, T = 4) with the weights of scripts/train_fine.sh. Any max_disparity from 16 to 512 with
-# the same weights, ranges over 256 at a smaller working scale (Preset.scale_for; README: accuracy on real
-# pairs, latency). The scale was chosen on the 17 realdev pairs among 0.5, 0.625 and 0.75 with the 1.5 s
-# budget at 640x480 (docs/research.md).
+# the same weights (README: accuracy on real pairs, latency). The scale was chosen on the 17 realdev pairs
+# among 0.5, 0.625 and 0.75 with the 1.5 s budget at 640x480 (docs/research.md).
 extends: lrcr_coarse
 name: default
-# (the description is the one the shipped checkpoints embed; ranges 257..512 run too, at a smaller scale)
+# (the description is the one the shipped checkpoints embed; ranges 257..512 run too)
 description: "default: working-resolution LRCR (T = 4) over the coarse-to-fine read-out of three-quarter-resolution MC-CNN + SGM costs, any range 16..256; trained on real pairs"
 scale: 0.75
 # images with fewer pixels than 640x480 run at a larger scale, up to full resolution: the working pixels of a

@@ -30,7 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default="default", help="preset name, preset .yaml or .pt checkpoint")
     p.add_argument("--steps", type=int, help="recurrent steps T (LRCR presets; 0: the refinement skipped)")
     p.add_argument("--max-disparity", type=int, help="disparity range in input pixels, 16..512 (default, fast, WTA "
-                                                     "presets; over 256 at a smaller working scale)")
+                                                     "presets)")
     p.add_argument("--frames", type=int, help="evaluate only the first N frames")
     p.add_argument("--figure-frames", help="comma-separated frame indices for the montage (default: first, "
                    "middle, last)")

@@ -22,8 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--right-output", help="right-view disparity, same formats")
     p.add_argument("--model", default="default", help="preset name, preset .yaml or .pt checkpoint")
     p.add_argument("--max-disparity", type=int, help="disparity range in input pixels, 16..512 (default, fast and "
-                                                     "the WTA presets, ranges over 256 at a smaller working "
-                                                     "scale; the paper presets keep theirs)")
+                                                     "the WTA presets; the paper presets keep theirs)")
     p.add_argument("--steps", type=int, help="recurrent steps T (LRCR presets); 0 skips the refinement (the LRCR's "
                                              "input volume read out, same post-processing)")
     p.add_argument("--device", default="cpu", help="cpu or cuda")

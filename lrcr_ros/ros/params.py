@@ -46,9 +46,8 @@ STATIC_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("model", "default", "preset name (default, fast, mccnn_wta, ...), a preset .yaml file or a .pt "
               "checkpoint"),
     ParamSpec("device", "cpu", "torch device: cpu, cuda or cuda:N"),
-    ParamSpec("max_disparity", 0, "disparity search range in input pixels, 16..512 (over 256 at a smaller working "
-              "scale); 0 keeps the model's (default, fast and the WTA presets take any range; the paper presets "
-              "keep theirs)",
+    ParamSpec("max_disparity", 0, "disparity search range in input pixels, 16..512; 0 keeps the model's "
+              "(default, fast and the WTA presets take any range; the paper presets keep theirs)",
               int_range=(0, RANGE_LIMITS[1])),
     ParamSpec("threads", 0, "torch CPU threads; 0 keeps torch's default", int_range=(0, 256)),
     ParamSpec("precision", "auto", PRECISION_HELP, choices=PRECISIONS),
