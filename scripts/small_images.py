@@ -24,6 +24,7 @@ import torch
 from lrcr_ros.eval.metrics import disparity_metrics
 from lrcr_ros.eval.sgbm import sgbm_disparity
 from lrcr_ros.pipeline import StereoPipeline
+from lrcr_ros.train.volumes import ground_truth_at
 
 
 def motorcycle_at(width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -33,10 +34,9 @@ def motorcycle_at(width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.n
     left, right, gt = skimage.data.stereo_motorcycle()
     factor = width / left.shape[1]
     known = np.isfinite(gt)
-    truth = cv2.resize(np.where(known, gt, 0).astype(np.float32), (width, height), interpolation=cv2.INTER_NEAREST)
-    valid = cv2.resize(known.astype(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST) > 0
+    truth, valid = ground_truth_at(np.where(known, gt, 0), known, (height, width), factor)
     resize = lambda im: cv2.resize(im, (width, height), interpolation=cv2.INTER_AREA)  # noqa: E731
-    return resize(left), resize(right), np.where(valid, truth * factor, np.nan)
+    return resize(left), resize(right), np.where(valid, truth, np.nan)
 
 
 def timed(pipe: StereoPipeline, left: np.ndarray, right: np.ndarray, runs: int) -> tuple[object, float]:

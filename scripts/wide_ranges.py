@@ -27,6 +27,7 @@ from lrcr_ros.data.pairs import PairFolder, pair_range
 from lrcr_ros.eval.pairs import headline_error
 from lrcr_ros.eval.sgbm import sgbm_disparity
 from lrcr_ros.pipeline import StereoPipeline
+from lrcr_ros.train.volumes import ground_truth_at
 
 PAIRS = "sceneflow_ft3d_TRAIN_A_0000_0006:2,sceneflow_ft3d_A0032_0006:2,sceneflow_ft3d_dmbdemo_4:2.5"
 
@@ -36,8 +37,7 @@ def enlarged(sample, factor: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     h, w = sample.left.shape[:2]
     size = (int(round(w * factor)), int(round(h * factor)))
     left, right = (cv2.resize(im, size, interpolation=cv2.INTER_CUBIC) for im in (sample.left, sample.right))
-    truth = cv2.resize(sample.disparity, size, interpolation=cv2.INTER_NEAREST) * factor
-    valid = cv2.resize(sample.valid.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
+    truth, valid = ground_truth_at(sample.disparity, sample.valid, size[::-1], factor)
     return left, right, truth, valid
 
 

@@ -22,7 +22,6 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -40,6 +39,7 @@ from ..presets import Preset, resolve_model
 from .config import TrainConfig, synthetic_config
 from .log import CSVLog
 from .lrcr_trainer import pair_folder, seed_everything
+from .volumes import ground_truth_at
 
 LOG_COLUMNS = ["iteration", "loss", "val_geo", "val_geo_steps0", "seconds"]
 
@@ -104,8 +104,7 @@ def capture_pairs(model: StereoModel, samples: Iterable[tuple[StereoSample, str]
         left, right = StereoPipeline(ranged, model.at_geometry(ranged)).refinement_inputs(sample.left, sample.right)
         h, w = left.disparity.shape[-2:]
         scale = w / sample.left.shape[1]
-        gt = cv2.resize(sample.disparity, (w, h), interpolation=cv2.INTER_NEAREST) * scale
-        valid = cv2.resize(sample.valid.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+        gt, valid = ground_truth_at(sample.disparity, sample.valid, (h, w), scale)
         pairs.append(RefinementPair(sample.name, domain, left, right,
                                     torch.from_numpy(gt.astype(np.float32))[None, None],
                                     torch.from_numpy(valid)[None, None], scale))
