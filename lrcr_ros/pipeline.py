@@ -358,14 +358,13 @@ class StereoPipeline:
 
     def refinement_inputs(self, left: np.ndarray, right: np.ndarray, channel_order: str = "rgb"
                           ) -> tuple[FineView, FineView]:
-        """A pair -> the working-resolution LRCR's inputs at the scale this pipeline runs that pair at
-        (:meth:`at_size`), what it refines at inference: its training data."""
-        sized = self.at_size(*left.shape[:2])
-        tl, tr, _ = sized.prepare(left, right, channel_order)
+        """A pair -> the working-resolution LRCR's inputs at this pipeline's own scale (what it refines at
+        inference, for a pair of a size :meth:`at_size` leaves as it is): its training data."""
+        tl, tr, _ = self.prepare(left, right, channel_order)
         with torch.no_grad():
-            vol_l, vol_r, feats, guides = sized._volumes(tl, tr, {})
-            start, _ = sized._coarse_steps(vol_l, vol_r, 0, False, guides, True, {}, feats)
-            return sized.fine_views(vol_l, vol_r, start[-1], guides)
+            vol_l, vol_r, feats, guides = self._volumes(tl, tr, {})
+            start, _ = self._coarse_steps(vol_l, vol_r, 0, False, guides, True, {}, feats)
+            return self.fine_views(vol_l, vol_r, start[-1], guides)
 
     def _coarse_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int, every_step: bool,
                       guides: tuple[np.ndarray, np.ndarray], right_view: bool, timings: dict[str, float],

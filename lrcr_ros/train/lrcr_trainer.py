@@ -183,8 +183,7 @@ def real_pair_set(model: StereoModel, preset: Preset, spec: dict) -> VolumeSet |
     items = []
     for i in range(len(folder)):
         sample = folder[i]
-        # at the pair's range and the working scale inference runs a pair of its size at (:meth:`Preset.at_size`)
-        ranged = preset.for_range(int(sample.max_disparity)).at_size(*sample.left.shape[:2])
+        ranged = preset.for_range(int(sample.max_disparity))
         items += volumes_of(model.at_geometry(ranged), [sample], 0.0, np.random.default_rng(0)) * repeats
     return VolumeSet(items)
 
