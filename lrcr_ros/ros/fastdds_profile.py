@@ -122,7 +122,6 @@ def profile_in_force(env: Mapping[str, str] | None = None) -> str:
     return next((env[v] for v in PROFILES_FILE_VARS if env.get(v, "").strip()), "defaults")
 
 
-
 def lost_sample_hint(message_bytes: int, env: Mapping[str, str] | None = None) -> str:
     """A hint for missing inputs when they are larger than Fast DDS's default segment ("" otherwise, or when
     the middleware is not Fast DDS): the publisher's segment decides, and the node cannot see it."""
