@@ -23,12 +23,13 @@ from .model.full_res_step import full_res_subpixel
 from .model.precision import dtype_name, resolve_precision
 from .model.postprocess import (PostProcessConfig, error_refill, filter_disparity, left_right_fill,
                                upsample_disparity, upsample_map)
-from .model.stereo_model import PairFeatures, StereoModel, default_steps, load_stereo_model
+from .model.stereo_model import StereoModel, default_steps, load_stereo_model
 from .model.tower_inference import is_plain_tower
 from .presets import Preset, resolve_model
 from .runtime import release_growth
 
 SUPPORTED_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
+Context = tuple[Tensor, Tensor] | tuple[None, None]  # both views' LRCR image context, or none
 
 
 @dataclass
@@ -280,9 +281,10 @@ class StereoPipeline:
         tl, tr, guides = self.prepare(left, right, channel_order)
         size = tuple(guides[0].shape)
         timings: dict[str, float] = {"preprocess": _ms(t0)}
-        vol_l, vol_r, feats, work_guides = self._volumes(tl, tr, timings)
-        raw_steps, steps_run = self._disparity_steps(vol_l, vol_r, self.steps if steps is None else int(steps),
-                                                     keep_steps, work_guides, right_view, timings, feats)
+        steps = self.steps if steps is None else int(steps)
+        vol_l, vol_r, context, work_guides = self._volumes(tl, tr, timings, self._takes_context(steps))
+        raw_steps, steps_run = self._disparity_steps(vol_l, vol_r, steps, keep_steps, work_guides, right_view,
+                                                     timings, context)
         t = time.perf_counter()
         kept = ([StepResult(*self._finish(s, size, guides, True, timings if i == len(raw_steps) - 1 else None))
                  for i, s in enumerate(raw_steps)] if keep_steps else [])
@@ -296,32 +298,50 @@ class StereoPipeline:
         return StereoResult(disp, disp_r if right_view else None, att, att_r if right_view else None, kept,
                             steps_run, timings, self.name, self.working_scale)
 
-    def _volumes(self, tl: Tensor, tr: Tensor, timings: dict[str, float]
-                 ) -> tuple[Tensor, Tensor, PairFeatures, tuple[np.ndarray, np.ndarray]]:
-        """Working-resolution images -> both views' (aggregated) cost volumes, the features they came from and
-        both images in [0, 1]; each stage's milliseconds into ``timings``."""
+    def _takes_context(self, steps: int) -> bool:
+        """Whether a pair run with ``steps`` runs the volume's LRCR with an image context from the features
+        (coarse-to-fine presets without a working-resolution LRCR, at steps > 0)."""
+        lrcr = self.model.lrcr
+        return steps > 0 and self.model.fine is None and lrcr is not None and bool(lrcr.cfg.context_channels)
+
+    def _volumes(self, tl: Tensor, tr: Tensor, timings: dict[str, float], context: bool = False
+                 ) -> tuple[Tensor, Tensor, Context, tuple[np.ndarray, np.ndarray]]:
+        """Working-resolution images -> both views' (aggregated) cost volumes, the LRCR's image context when
+        ``context`` (else (None, None)) and both images in [0, 1]; each stage's milliseconds into ``timings``.
+
+        The features are dropped once the volumes (and the context pooled from them) exist, and each raw volume
+        once its aggregate does (:meth:`StereoModel.aggregate_in_place`): at wide ranges the volumes are most
+        of the memory, and the features (as wide as the image plus the range) are the next largest."""
         t = time.perf_counter()
         feats = self.model.features(tl, tr)
         timings["features"] = _ms(t)
         t = time.perf_counter()
-        vol_l, vol_r = self.model.volumes_from_features(feats)
+        volumes = list(self.model.volumes_from_features(feats))
         timings["cost_volume"] = _ms(t)
+        if context:
+            t = time.perf_counter()
+            pooled = self.model.lrcr_context(feats)
+            timings["context"] = _ms(t)
+        else:
+            pooled = (None, None)
+        del feats
         if self.model.aggregates:
             t = time.perf_counter()
-            vol_l, vol_r = self.model.aggregate(vol_l, vol_r, tl, tr)
+            self.model.aggregate_in_place(volumes, tl, tr)
             timings["aggregation"] = _ms(t)
-        return vol_l, vol_r, feats, (unit_range(tl[0, 0].cpu().numpy()), unit_range(tr[0, 0].cpu().numpy()))
+        vol_l, vol_r = volumes
+        return vol_l, vol_r, pooled, (unit_range(tl[0, 0].cpu().numpy()), unit_range(tr[0, 0].cpu().numpy()))
 
     def _disparity_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int, every_step: bool,
                          guides: tuple[np.ndarray, np.ndarray], right_view: bool, timings: dict[str, float],
-                         features: PairFeatures | None = None) -> tuple[list[tuple[Tensor, ...]], int]:
+                         context: Context = (None, None)) -> tuple[list[tuple[Tensor, ...]], int]:
         """(disp_l, disp_r, att_l, att_r) at the working resolution for every step or only the last one, and the
         number of steps run. With a working-resolution LRCR: the coarse chain's read-out of its input volume
         (both views filled), then ``steps`` steps of it; else :meth:`_coarse_steps`."""
         if self.model.fine is None:
-            return self._coarse_steps(vol_l, vol_r, steps, every_step, guides, right_view, timings, features)
+            return self._coarse_steps(vol_l, vol_r, steps, every_step, guides, right_view, timings, context)
         # the LRCR refines both views, so the right one is filled for it even when it is not asked for
-        start, _ = self._coarse_steps(vol_l, vol_r, 0, False, guides, right_view or steps > 0, timings, features)
+        start, _ = self._coarse_steps(vol_l, vol_r, 0, False, guides, right_view or steps > 0, timings)
         if steps == 0:
             return start, 0
         t = time.perf_counter()
@@ -362,18 +382,18 @@ class StereoPipeline:
         inference, for a pair of a size :meth:`at_size` leaves as it is): its training data."""
         tl, tr, _ = self.prepare(left, right, channel_order)
         with torch.no_grad():
-            vol_l, vol_r, feats, guides = self._volumes(tl, tr, {})
-            start, _ = self._coarse_steps(vol_l, vol_r, 0, False, guides, True, {}, feats)
+            vol_l, vol_r, _, guides = self._volumes(tl, tr, {})
+            start, _ = self._coarse_steps(vol_l, vol_r, 0, False, guides, True, {})
             return self.fine_views(vol_l, vol_r, start[-1], guides)
 
     def _coarse_steps(self, vol_l: Tensor, vol_r: Tensor, steps: int, every_step: bool,
                       guides: tuple[np.ndarray, np.ndarray], right_view: bool, timings: dict[str, float],
-                      features: PairFeatures | None = None) -> tuple[list[tuple[Tensor, ...]], int]:
+                      context: Context = (None, None)) -> tuple[list[tuple[Tensor, ...]], int]:
         """The volume's LRCR (coarse-to-fine or not) or WTA: (disp_l, disp_r, att_l, att_r) at the working
         resolution, read out as configured and filled, for every step or only the last one; and the number of
         steps run. ``guides``: both views in [0, 1] at that resolution.
         ``steps`` 0 reads out the LRCR's input volume instead of refining it (same read-out and filling).
-        ``features``: both views' cost-network features, the LRCR's image context where it takes one."""
+        ``context``: both views' image context for an LRCR that takes one (:meth:`StereoModel.lrcr_context`)."""
         pp = self.postprocess
         t = time.perf_counter()
         if self.model.lrcr is None or (steps == 0 and self.model.coarse is None):
@@ -392,7 +412,6 @@ class StereoPipeline:
             coarse_steps = [(d_l, d_r, *consistency_maps(d_l, d_r), None, None)]
             steps_run = 0
         else:
-            context = self.model.lrcr_context(features) if features is not None else (None, None)
             out = self.model.refine(c_l, c_r, steps=steps, early_exit=self.early_exit, keep_costs=every_step,
                                     step_times=timings, context=context)
             coarse_steps = [(out.disp_left[k], out.disp_right[k], out.attention_left[k], out.attention_right[k],

@@ -1,11 +1,15 @@
 """Values of cross-based cost aggregation: arms by hand, a naive per-pixel reference, and its place in the model."""
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 import pytest
 import torch
 
+from lrcr_ros.model import stereo_model
 from lrcr_ros.model.cbca import CBCAConfig, arm_lengths, cross_aggregate, cross_aggregate_pair, segment_sum
+from lrcr_ros.model.sgm import sgm_aggregate
 from lrcr_ros.model.stereo_model import StereoModel
 from lrcr_ros.presets import Preset
 
@@ -118,3 +122,27 @@ def test_model_aggregates_cross_then_semi_global():
     want = cross_aggregate(vol_l, left[0, 0], right[0, 0], "left", model.cross_aggregation)
     assert torch.allclose(agg_l, want)
     assert not torch.allclose(agg_l, vol_l)
+
+
+def test_each_raw_volume_is_freed_once_its_aggregate_exists(monkeypatch):
+    """aggregate_in_place holds three volumes at its peak, not four: the left raw volume is gone before the
+    right view is aggregated (the list held the only reference), and the aggregates are sgm_aggregate's."""
+    preset = Preset(name="t", cost_network={"kind": "mccnn_fast", "channels": 8, "layers": 2}, method="wta",
+                    max_disparity=6, aggregation={"enabled": True, "p1": 0.4, "p2": 4.0, "gradient_scale": 0.5})
+    model = StereoModel(preset)
+    left, right = torch.rand(1, 1, 8, 12), torch.rand(1, 1, 8, 12)
+    volumes = list(model.volumes_from_features(model.features(left, right)))
+    want = [sgm_aggregate(v, model.aggregation, g) for v, g in zip(volumes, (left, right))]
+    raw = [weakref.ref(v) for v in volumes]
+    left_raw_alive = []
+
+    def spy(cost, cfg, guide=None):
+        left_raw_alive.append(raw[0]() is not None)
+        return sgm_aggregate(cost, cfg, guide)
+
+    monkeypatch.setattr(stereo_model, "sgm_aggregate", spy)
+    model.aggregate_in_place(volumes, left, right)
+    assert left_raw_alive == [True, False]
+    assert raw[1]() is None
+    assert torch.equal(volumes[0], want[0]) and torch.equal(volumes[1], want[1])
+    assert not torch.allclose(volumes[0], model.volumes_from_features(model.features(left, right))[0])

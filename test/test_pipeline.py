@@ -332,3 +332,43 @@ def test_final_output_is_the_same_with_and_without_the_kept_steps(tmp_path):
     np.testing.assert_array_equal(plain.disparity, kept.disparity)
     np.testing.assert_array_equal(plain.disparity_right, kept.disparity_right)
     np.testing.assert_array_equal(kept.steps[-1].disparity, kept.disparity)
+
+
+@pytest.mark.parametrize("steps, takes_context", [(5, True), (0, False)])
+def test_the_features_are_dropped_before_aggregation_and_the_context_is_pooled_only_when_used(
+        monkeypatch, steps: int, takes_context: bool) -> None:
+    """The features (as wide as the image plus the range) do not live through the aggregation: only the LRCR's
+    pooled context is kept, and only when the volume's LRCR runs with one (``fast`` at steps > 0)."""
+    import weakref
+
+    from lrcr_ros.model.stereo_model import StereoModel
+
+    made, alive_at_aggregation, contexts = [], [], []
+    features, aggregate_in_place, refine = StereoModel.features, StereoModel.aggregate_in_place, StereoModel.refine
+
+    def spy_features(self, left, right):
+        out = features(self, left, right)
+        made.append(weakref.ref(out))
+        return out
+
+    def spy_aggregate(self, volumes, left, right):
+        alive_at_aggregation.append(made[-1]() is not None)
+        return aggregate_in_place(self, volumes, left, right)
+
+    def spy_refine(self, vol_l, vol_r, *args, context=(None, None), **kwargs):
+        contexts.append(context)
+        return refine(self, vol_l, vol_r, *args, context=context, **kwargs)
+
+    monkeypatch.setattr(StereoModel, "features", spy_features)
+    monkeypatch.setattr(StereoModel, "aggregate_in_place", spy_aggregate)
+    monkeypatch.setattr(StereoModel, "refine", spy_refine)
+    pipe = StereoPipeline.from_model("fast", max_disparity=32)
+    left, right = _shifted_pair(8, h=96, w=160)
+    res = pipe(left, right, steps=steps)
+    assert alive_at_aggregation == [False]
+    assert ("context" in res.timings) is takes_context
+    if takes_context:
+        c = pipe.model.lrcr.cfg.context_channels
+        assert len(contexts) == 1 and all(t is not None and t.shape[1] == c for t in contexts[0])
+    else:
+        assert contexts == []

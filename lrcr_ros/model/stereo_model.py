@@ -188,14 +188,28 @@ class StereoModel(nn.Module):
     def aggregate(self, vol_l: Tensor, vol_r: Tensor, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
         """Cross-based then semi-global aggregation of both volumes (each guided by the images), as enabled;
         MC-CNN's order. Unchanged when neither is on."""
-        vol_l, vol_r = cross_aggregate_pair(vol_l, vol_r, left, right, self.cross_aggregation)
+        volumes = [vol_l, vol_r]
+        del vol_l, vol_r
+        self.aggregate_in_place(volumes, left, right)
+        return volumes[0], volumes[1]
+
+    def aggregate_in_place(self, volumes: list[Tensor], left: Tensor, right: Tensor) -> None:
+        """:meth:`aggregate` of ``[vol_l, vol_r]``, replacing the list's items by their aggregates.
+
+        On the CPU the views are aggregated one at a time and each raw volume is dropped from the list as
+        soon as its aggregate exists: where the list holds the only reference, the peak is three volumes
+        (the right raw one and both aggregates) instead of four (at range 512, 384 levels of a 360x480
+        working image are 265 MB a volume)."""
+        volumes[:] = cross_aggregate_pair(volumes[0], volumes[1], left, right, self.cross_aggregation)
         if not self.aggregation.enabled:
-            return vol_l, vol_r
-        if vol_l.device.type == "cpu":  # one view at a time: no stacked copy of both volumes at the peak
-            return sgm_aggregate(vol_l, self.aggregation, left), sgm_aggregate(vol_r, self.aggregation, right)
-        b = vol_l.shape[0]
-        agg = sgm_aggregate(torch.cat([vol_l, vol_r], 0), self.aggregation, torch.cat([left, right], 0))
-        return agg[:b], agg[b:]
+            return
+        if volumes[0].device.type == "cpu":  # one view at a time: no stacked copy of both volumes at the peak
+            for i, guide in enumerate((left, right)):
+                volumes[i] = sgm_aggregate(volumes[i], self.aggregation, guide)
+            return
+        b = volumes[0].shape[0]
+        agg = sgm_aggregate(torch.cat(volumes, 0), self.aggregation, torch.cat([left, right], 0))
+        volumes[:] = [agg[:b], agg[b:]]
 
     def volumes_from_features(self, features: PairFeatures) -> tuple[Tensor, Tensor]:
         """Both views' features (:meth:`features`) -> both views' (B, D, H, W) cost volumes."""
