@@ -26,7 +26,7 @@ from .model.postprocess import (PostProcessConfig, error_refill, filter_disparit
 from .model.stereo_model import StereoModel, default_steps, load_stereo_model
 from .model.tower_inference import is_plain_tower
 from .presets import Preset, resolve_model
-from .runtime import release_growth
+from .runtime import pooled_volumes, release_growth
 
 SUPPORTED_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
 Context = tuple[Tensor, Tensor] | tuple[None, None]  # both views' LRCR image context, or none
@@ -271,7 +271,9 @@ class StereoPipeline:
         ``keep_steps`` also returns every recurrent step's maps, post-processed like the final ones.
         """
         validate_pair(left, right)
-        result = self.at_size(*left.shape[:2])._predict(left, right, channel_order, keep_steps, right_view, steps)
+        with pooled_volumes():  # the volumes in buffers kept from frame to frame (lrcr_ros/runtime.py)
+            result = self.at_size(*left.shape[:2])._predict(left, right, channel_order, keep_steps, right_view,
+                                                            steps)
         release_growth()  # the frame's buffers are free now: bounds the kept heap (lrcr_ros/runtime.py)
         return result
 

@@ -21,6 +21,7 @@ try:
 except ImportError:  # pragma: no cover - numba is a pinned requirement; the torch path is the fallback
     numba = None
 
+from ..runtime import volume_buffer
 from .cost_net import MatchingCostNet
 from .precision import bfloat16_bits
 
@@ -197,8 +198,7 @@ def _fused_one_sided_volumes(left: Tensor, right: Tensor, dnum: int, width: int,
         lt, rt = (_tile_rows(v[:, :, : w + dnum - 1], tiled) for v in (lt, rt))
     lt, rt = lt.reshape(-1, t, c), rt.reshape(-1, t, c).transpose(1, 2)  # (B H nT, T, C), (B H nT, C, T)
     n_flat = lt.shape[0]
-    vol_l = torch.empty((b, h, w, dnum), dtype=torch.float32)
-    vol_r = torch.empty((b, h, w, dnum), dtype=torch.float32)
+    vol_l, vol_r = volume_buffer((b, h, w, dnum)), volume_buffer((b, h, w, dnum))  # lrcr_ros/runtime.py
     flat_l, flat_r = vol_l.view(b * h, w, dnum), vol_r.view(b * h, w, dnum)
     rows = max(1, min(b * h, max_chunk_elements // max(1, row_tiles * 2 * t * t)))
     chunk = torch.empty((2, rows * row_tiles, t, t), dtype=left.dtype)  # one buffer for every chunk

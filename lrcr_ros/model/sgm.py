@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from ..runtime import volume_buffer
 from ..settings import Settings
 
 try:
@@ -99,7 +100,7 @@ def sgm_aggregate_compiled(cost: Tensor, cfg: SGMConfig, guide: Tensor | None = 
     b, dnum, h, w = cost.shape
     pen_x, pen_y = edge_penalties(guide, cfg, (b, h, w))
     hwd = cost.detach().float().permute(0, 2, 3, 1).contiguous().numpy()  # (B, H, W, D): free if channels-last
-    total = torch.empty(hwd.shape, dtype=torch.float32)  # (B, H, W, D), written by the kernel
+    total = volume_buffer(hwd.shape)  # (B, H, W, D), written by the kernel (lrcr_ros/runtime.py)
     _sgm_kernel()(hwd, np.ascontiguousarray(pen_x.numpy()), np.ascontiguousarray(pen_y.numpy()),
                   np.float32(cfg.p1), total.numpy())
     return total.permute(0, 3, 1, 2).to(cost.dtype)  # (B, D, H, W), channels-last memory
