@@ -10,6 +10,7 @@ import pytest
 from lrcr_ros.data.datasets import (KITTI2015, Middlebury2014, Motorcycle, SceneFlow, open_dataset,
                                     read_middlebury_calib)
 from lrcr_ros.data.formats import write_kitti_disparity, write_pfm, write_rgb_png
+from lrcr_ros.data.resize import ground_truth_at
 from lrcr_ros.data.synthetic import SyntheticStereo
 from lrcr_ros.errors import InputError
 
@@ -288,3 +289,18 @@ def test_open_dataset_by_kind(tmp_path):
         open_dataset("middlebury2014", None)
     with pytest.raises(InputError, match="option"):
         open_dataset("kitti2015", tmp_path / "kitti", spilt="training")
+
+
+def test_ground_truth_at_resizes_by_nearest_neighbour_and_scales_the_values() -> None:
+    disp = np.array([[10.0, 20.0, 30.0, 40.0], [50.0, 60.0, 70.0, 80.0]], np.float32)
+    valid = np.array([[True, False, True, True], [True, True, True, False]])
+    d, v = ground_truth_at(disp, valid, (1, 2), 0.5)  # every other pixel, values halved: no blending
+    np.testing.assert_array_equal(d, [[5.0, 15.0]])
+    np.testing.assert_array_equal(v, [[True, True]])
+    d, v = ground_truth_at(disp, valid, (4, 8), 2.0, offset=1.5)  # each pixel doubled both ways
+    assert d.shape == v.shape == (4, 8) and d.dtype == np.float32
+    np.testing.assert_array_equal(d[::2, ::2], disp * 2.0 - 1.5)
+    np.testing.assert_array_equal(v[1::2, 1::2], valid)
+    same, same_valid = ground_truth_at(disp, valid.astype(np.uint8), (2, 4), 1.0)
+    np.testing.assert_array_equal(same, disp)
+    assert same_valid.dtype == bool and same_valid.tolist() == valid.tolist()

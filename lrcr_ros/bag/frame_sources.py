@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data.resize import ground_truth_at
 from ..errors import InputError
 from .messages import UNCALIBRATED, CameraModel
 
@@ -74,8 +75,7 @@ def scale_frame(frame: SourceFrame, factor: float) -> SourceFrame:
     right = cv2.resize(frame.right, size, interpolation=cv2.INTER_AREA)
     disp = valid = None
     if frame.disparity is not None and frame.valid is not None:
-        disp = cv2.resize(np.asarray(frame.disparity, np.float32), size, interpolation=cv2.INTER_NEAREST) * factor
-        valid = cv2.resize(frame.valid.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+        disp, valid = ground_truth_at(np.asarray(frame.disparity, np.float32), frame.valid, size[::-1], factor)
         disp = np.where(valid, disp, 0).astype(np.float32)
     cam = frame.camera
     if cam.calibrated:

@@ -29,6 +29,7 @@ from torch import Tensor
 
 from ..checkpoint import write_checkpoint
 from ..data.pairs import PairFolder, pair_range
+from ..data.resize import ground_truth_at
 from ..data.sample import StereoSample
 from ..errors import InputError
 from ..eval.pairs import geometric_mean, headline_error
@@ -39,7 +40,6 @@ from ..presets import Preset, resolve_model
 from .config import TrainConfig, synthetic_config
 from .log import CSVLog
 from .lrcr_trainer import pair_folder, seed_everything
-from .volumes import ground_truth_at
 
 LOG_COLUMNS = ["iteration", "loss", "val_geo", "val_geo_steps0", "seconds"]
 

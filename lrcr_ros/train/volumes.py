@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from ..data.resize import ground_truth_at
 from ..data.sample import StereoSample
 from ..model.stereo_model import StereoModel
 from ..pipeline import working_images
@@ -48,18 +49,6 @@ def jitter_vertically(image: np.ndarray, dy: float) -> np.ndarray:
     h, w = image.shape[:2]
     m = np.float32([[1, 0, 0], [0, 1, dy]])
     return cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-
-
-def ground_truth_at(disp: np.ndarray, valid: np.ndarray, size: tuple[int, int], scale: float, offset: float = 0.0
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Ground truth resized to the working (h, w): nearest neighbour (no blending across edges), values
-    ``d * scale - offset`` (``offset``: where a pooled level's centre sits, see :func:`lrcr_ground_truth`)."""
-    h, w = size
-    if disp.shape == (h, w) and scale == 1.0 and offset == 0.0:
-        return disp.astype(np.float32), valid.astype(bool)
-    d = cv2.resize(disp.astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST) * scale - offset
-    v = cv2.resize(valid.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
-    return d, v
 
 
 def lrcr_ground_truth(disp: np.ndarray, valid: np.ndarray, work_size: tuple[int, int], scale: float, factor: int
