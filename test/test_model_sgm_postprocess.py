@@ -6,8 +6,9 @@ import pytest
 import torch
 
 from lrcr_ros.model.disparity import winner_takes_all
-from lrcr_ros.model.postprocess import (PostProcessConfig, error_refill, fill_holes_from_left, filter_disparity,
-                                       joint_bilateral_filter, left_right_fill, refill, weighted_median_fill)
+from lrcr_ros.model.postprocess import (PostProcessConfig, disparity_edges, error_refill, fill_holes_from_left,
+                                       filter_disparity, joint_bilateral_filter, left_right_fill, refill,
+                                       weighted_median_fill)
 from lrcr_ros.model.sgm import SGMConfig, _aggregate_rows, sgm_aggregate
 from lrcr_ros.model.stereo_model import StereoModel
 from lrcr_ros.presets import Preset
@@ -217,3 +218,38 @@ def test_border_padding_changes_only_the_border_columns():
     assert torch.allclose(vr0[..., inner], vr1[..., inner], atol=1e-5)
     # at the left border the padded volume has ordinary costs where the plain one forbids the disparity
     assert (vl0[0, 7, :, :7] == 1.0).all() and (vl1[0, 7, :, :7] < 1.0).any()
+
+
+def test_disparity_edges_are_both_sides_of_a_step_larger_than_the_threshold():
+    disp = np.zeros((5, 8), np.float32)
+    disp[:, 4:] = 3.0  # a 3 px step between columns 3 and 4
+    disp[0, 0] = 0.5  # a 0.5 px bump
+    edges = disparity_edges(disp, 1.0)
+    expected = np.zeros((5, 8), bool)
+    expected[:, 3:5] = True
+    np.testing.assert_array_equal(edges, expected)
+    assert not disparity_edges(disp, 3.0).any()  # a spread must exceed the threshold
+    assert disparity_edges(disp, 0.25)[:2, :2].all()  # the bump's neighbourhood, at a finer threshold
+
+
+def test_the_weighted_median_at_depth_edges_moves_a_disparity_edge_onto_the_image_edge_and_nothing_else():
+    """A disparity step one column left of the image's edge (a working-resolution edge upsampled): the edge-only
+    weighted median puts it on the image edge; pixels away from the step keep their values."""
+    h, w = 12, 16
+    guide = np.zeros((h, w), np.float32)
+    guide[:, 8:] = 1.0  # the image edge: between columns 7 and 8
+    disp = np.full((h, w), 2.0, np.float32)
+    disp[:, 7:] = 6.0  # the disparity edge, one column early
+    disp[3, 12] = 9.0  # an outlier away from the step
+    cfg = PostProcessConfig(median=False, bilateral=False, weighted_median=True, weighted_median_edge=1.0,
+                            weighted_median_radius=3, weighted_median_sigma_intensity=0.05,
+                            weighted_median_sigma_space=3.0)
+    out = filter_disparity(disp, guide, cfg)
+    np.testing.assert_array_equal(out[:, 5:8], 2.0)  # column 7 took the value of its side of the image edge
+    np.testing.assert_array_equal(out[:, 8:11], 6.0)
+    edges = disparity_edges(disp, 1.0)
+    np.testing.assert_array_equal(out[~edges], disp[~edges])
+    assert out[3, 12] == 6.0  # the outlier's neighbourhood spans 3 px: it is an "edge" and is filtered too
+    assert edges.sum() == 2 * h + 9  # columns 6 and 7, and the outlier's 3x3 neighbourhood
+    with pytest.raises(ValueError, match="weighted_median_edge must be >= 0"):
+        PostProcessConfig(weighted_median_edge=-1.0)

@@ -10,6 +10,7 @@ import pytest
 
 from lrcr_ros.checkpoint import read_checkpoint
 from lrcr_ros.eval.metrics import disparity_metrics
+from lrcr_ros.model.postprocess import disparity_edges
 from lrcr_ros.pipeline import StereoPipeline
 from lrcr_ros.presets import WEIGHTS_DIR, Preset, config_dir, preset_names, resolve_model
 from lrcr_ros.train.config import DataConfig, TrainConfig, load_train_config
@@ -91,8 +92,11 @@ PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method"
 # range and scale): default at 3/4 (trained at 1/2), fast at 3/8 with the LRCR pooled by 4; both at up to full
 # resolution for images smaller than 640x480 (trained at one scale)
 SMALL_IMAGES = {"max_scale": 1.0, "reference_size": [640, 480]}
+# default's input-resolution weighted median at depth edges (fast leaves it off)
+EDGE_MEDIAN = {"weighted_median": True, "weighted_median_edge": 1.0, "weighted_median_radius": 7,
+               "weighted_median_sigma_intensity": 0.05, "weighted_median_sigma_space": 7.0}
 SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resolve_model("lrcr_coarse").postprocess,
-                                                                         "attention_fill": 0.5},
+                                                                         "attention_fill": 0.5, **EDGE_MEDIAN},
                                           "fine_lrcr": resolve_model("default").fine_lrcr,
                                           "small_images": SMALL_IMAGES}),
                   "fast": ("default", {"scale": 0.375, "coarse_lrcr": {"levels": 32, "min_pool": 4},
@@ -100,7 +104,7 @@ SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resol
                                        "postprocess": {**resolve_model("default").postprocess,
                                                        "full_res_step": True, "full_res_radius": 4,
                                                        "full_res_window": 4, "full_res_p1": 0.4,
-                                                       "full_res_p2": 4.0}})}
+                                                       "full_res_p2": 4.0, "weighted_median": False}})}
 # default's ablations (the working-resolution LRCR's variants, each with its own fine_lrcr weights): default's
 # differences, their own fine_lrcr block
 SHARED_WEIGHTS.update({f"default_{v}": ("default", {**SHARED_WEIGHTS["default"][1],
@@ -135,11 +139,14 @@ def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
 # changed pipeline moves them; then re-measure and update them with the README's figures.
 # Motorcycle at half size (370x250) is smaller than 640x480, so default runs it at full resolution
 # (small_images); held at its own 3/4 it runs the geometry of a 640x480 camera.
-# {steps0_bad2, bad2, the same with postprocess.attention_fill 0 (the fill before the LRCR then uses the check alone)}
+# {steps0_bad2, bad2, the same with postprocess.attention_fill 0 (the fill before the LRCR then uses the check alone),
+#  the same with postprocess.weighted_median off (no weighted median at depth edges: the figure before it)}
 GOLDEN_MOTORCYCLE_HALF = {
-    "default": {"steps0_bad2": 7.270, "bad2": 7.182, "without_attention_fill": 7.246},  # 2026-12-22, scale 1.0
-    "held at 3/4": {"steps0_bad2": 8.679, "bad2": 8.665, "without_attention_fill": 8.706},  # 2026-12-21, scale 0.75
-}  # weights/fine_lrcr.pt (iteration 1000) over coarse.pt's chain, attention_fill 0.5
+    "default": {"steps0_bad2": 6.973, "bad2": 6.863, "without_attention_fill": 6.943,
+                "without_edge_median": 7.182},  # 2026-12-22 (sixth session), scale 1.0
+    "held at 3/4": {"steps0_bad2": 8.282, "bad2": 8.245, "without_attention_fill": 8.281,
+                    "without_edge_median": 8.665},  # 2026-12-22 (sixth session), scale 0.75
+}  # weights/fine_lrcr.pt (iteration 1000) over coarse.pt's chain, attention_fill 0.5, edge weighted median r = 7
 
 
 @pytest.mark.parametrize("geometry", list(GOLDEN_MOTORCYCLE_HALF))
@@ -177,3 +184,10 @@ def test_default_golden_figures_on_a_real_pair_and_the_refinement_changes_the_ou
     without = pipe(left, right, right_view=False).disparity
     assert not np.array_equal(without, disps["bad2"])
     assert abs(disparity_metrics(without, gt, valid)["bad2"] - golden["without_attention_fill"]) < 0.05
+    # the weighted median at depth edges (postprocess.weighted_median): switched off, the figure before it
+    pipe.set_postprocess(attention_fill=0.5, weighted_median=False)
+    plain = pipe(left, right, right_view=False).disparity
+    edges = disparity_edges(plain, 1.0)
+    np.testing.assert_array_equal(plain[~edges], disps["bad2"][~edges])  # it changes depth edges only
+    assert not np.array_equal(plain[edges], disps["bad2"][edges])
+    assert abs(disparity_metrics(plain, gt, valid)["bad2"] - golden["without_edge_median"]) < 0.05

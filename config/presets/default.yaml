@@ -15,6 +15,10 @@ scale: 0.75
 small_images: {max_scale: 1.0, reference_size: [640, 480]}
 weights: coarse.pt
 # the LRCR's attention as a second fill mask: pixels whose learned error map exceeds 0.5 are refilled with those
-# failing the left-right check (0.5 chosen on realdev among 0.3-0.9 at half resolution; README, research.md)
-postprocess: {attention_fill: 0.5}
+# failing the left-right check (0.5 chosen on realdev among 0.3-0.9 at half resolution; README, research.md);
+# at the input resolution, an image-guided weighted median of radius 7 at depth edges only (the pixels whose 3x3
+# disparity range exceeds 1 px): it moves the 3/4-resolution disparity edges onto the image's (chosen on realdev
+# among radius 3-13, edge threshold 0.5-2, intensity sigma 0.03-0.1; research.md, "2026-12-22 (9)")
+postprocess: {attention_fill: 0.5, weighted_median: true, weighted_median_edge: 1.0, weighted_median_radius: 7,
+              weighted_median_sigma_intensity: 0.05, weighted_median_sigma_space: 7.0}
 fine_lrcr: {channels: 8, steps: 4, downsample: 2, weights: fine_lrcr.pt}

@@ -62,6 +62,7 @@ class PostProcessConfig(Settings):
     bilateral_sigma_space: float = 2.0
     bilateral_sigma_intensity: float = 0.1
     weighted_median: bool = False  # image-guided weighted median over every pixel (after median / bilateral)
+    weighted_median_edge: float = 0.0  # > 0: only at depth edges, the pixels whose 3x3 disparity range exceeds it
     weighted_median_radius: int = 5
     weighted_median_sigma_intensity: float = 0.1
     weighted_median_sigma_space: float = 5.0
@@ -74,6 +75,8 @@ class PostProcessConfig(Settings):
         if (self.weighted_median_radius < 1 or self.weighted_median_sigma_intensity <= 0
                 or self.weighted_median_sigma_space <= 0):
             raise ValueError("weighted_median_radius must be >= 1 and the weighted-median sigmas > 0")
+        if self.weighted_median_edge < 0:
+            raise ValueError(f"weighted_median_edge must be >= 0 (0: every pixel), got {self.weighted_median_edge}")
         if not 0.0 <= self.attention_fill < 1.0:
             raise ValueError(f"attention_fill must be in [0, 1) (0: off), got {self.attention_fill}")
         if not 0.0 <= self.error_refill < 1.0:
@@ -131,8 +134,20 @@ def upsample_map(x: Tensor, size: tuple[int, int]) -> Tensor:
     return F.interpolate(x, size=size, mode="bilinear", align_corners=False)
 
 
+def disparity_edges(disp: np.ndarray, threshold: float) -> np.ndarray:
+    """Boolean map of the pixels whose 3x3 neighbourhood (borders replicated) spans more than ``threshold``
+    in disparity: both sides of every depth edge."""
+    d = np.asarray(disp, np.float32)
+    kernel = np.ones((3, 3), np.uint8)
+    spread = cv2.dilate(d, kernel, borderType=cv2.BORDER_REPLICATE) - cv2.erode(d, kernel,
+                                                                             borderType=cv2.BORDER_REPLICATE)
+    return spread > threshold
+
+
 def filter_disparity(disp: np.ndarray, guide: np.ndarray, cfg: PostProcessConfig) -> np.ndarray:
-    """Median, joint bilateral, then image-guided weighted median filtering, as switched on in ``cfg``."""
+    """Median, joint bilateral, then image-guided weighted median filtering, as switched on in ``cfg``; the
+    weighted median at every pixel, or with ``weighted_median_edge`` > 0 only at depth edges
+    (:func:`disparity_edges`), where it moves a disparity edge onto the image's edge."""
     out = disp
     if cfg.median:
         out = median_filter(out, cfg.median_size)
@@ -140,7 +155,9 @@ def filter_disparity(disp: np.ndarray, guide: np.ndarray, cfg: PostProcessConfig
         out = joint_bilateral_filter(out, guide, cfg.bilateral_radius, cfg.bilateral_sigma_space,
                                      cfg.bilateral_sigma_intensity)
     if cfg.weighted_median:
-        out = weighted_median_fill(out, np.ones(out.shape, bool), guide, cfg.weighted_median_radius,
+        mask = (disparity_edges(out, cfg.weighted_median_edge) if cfg.weighted_median_edge > 0
+                else np.ones(out.shape, bool))
+        out = weighted_median_fill(out, mask, guide, cfg.weighted_median_radius,
                                    cfg.weighted_median_sigma_intensity, cfg.weighted_median_sigma_space)
     return out
 

@@ -82,14 +82,24 @@ class RefinementPair:
                               valid)
 
 
+# the input-resolution weighted median after upsampling: it acts after everything the run trains and validates
+# (the validation scores the working-resolution output), so the trained preset has it off
+INFERENCE_ONLY_POSTPROCESS = ("weighted_median", "weighted_median_edge", "weighted_median_radius",
+                              "weighted_median_sigma_intensity", "weighted_median_sigma_space")
+
+
 def fine_training_preset(cfg: TrainConfig) -> Preset:
     """The trained preset, with its working-resolution LRCR set to start from scratch (no weights file), at its
     own scale for every pair size (``small_images`` is an inference rule: the run captures, validates and its
-    checkpoint runs bare at the preset's ``scale``)."""
+    checkpoint runs bare at the preset's ``scale``), with the input-resolution weighted median off
+    (:data:`INFERENCE_ONLY_POSTPROCESS`, also an inference rule)."""
     preset = resolve_model(cfg.preset) if isinstance(cfg.preset, str) else Preset.from_dict(dict(cfg.preset))
     if not preset.fine_lrcr:
         raise InputError(f"stage fine_lrcr trains a preset's fine_lrcr block; preset {preset.name!r} has none")
-    return replace(preset, fine_lrcr={**preset.fine_lrcr, "weights": None}, small_images={})
+    postprocess = {**{k: v for k, v in preset.postprocess.items() if k not in INFERENCE_ONLY_POSTPROCESS},
+                   "weighted_median": False}
+    return replace(preset, fine_lrcr={**preset.fine_lrcr, "weights": None}, small_images={},
+                   postprocess=postprocess)
 
 
 def capture_pairs(model: StereoModel, samples: Iterable[tuple[StereoSample, str]]) -> list[RefinementPair]:
