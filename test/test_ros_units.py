@@ -251,6 +251,13 @@ def test_param_specs_check_ranges_and_choices():
 
     fast = {s.name: s for s in live_params(5, PostProcessConfig.from_dict(resolve_model("fast").postprocess).to_dict())}
     assert fast["postprocess.full_res_step"].default is True
+    default = {s.name: s for s in live_params(4, PostProcessConfig.from_dict(
+        resolve_model("default").postprocess).to_dict())}
+    assert default["postprocess.weighted_median"].default is True  # at depth edges only:
+    edge = default["postprocess.weighted_median_edge"]
+    assert edge.default == 1.0 and edge.live
+    assert fast["postprocess.weighted_median"].default is False
+    assert edge.check(-0.5) is not None and edge.check(0.0) is None  # 0: every pixel
     assert live["postprocess.lr_check"].default is True and live["postprocess.lr_threshold"].default == 2.0
     assert live["postprocess.lr_threshold"].check(0.0) is not None
     assert live["postprocess.lr_fill"].default == "background"
