@@ -21,10 +21,10 @@ import cv2
 import numpy as np
 import torch
 
+from lrcr_ros.data.resize import ground_truth_at
 from lrcr_ros.eval.metrics import disparity_metrics
 from lrcr_ros.eval.sgbm import sgbm_disparity
 from lrcr_ros.pipeline import StereoPipeline
-from lrcr_ros.data.resize import ground_truth_at
 
 
 def motorcycle_at(width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -24,10 +24,10 @@ import numpy as np
 import torch
 
 from lrcr_ros.data.pairs import PairFolder, pair_range
+from lrcr_ros.data.resize import ground_truth_at
 from lrcr_ros.eval.pairs import headline_error
 from lrcr_ros.eval.sgbm import sgbm_disparity
 from lrcr_ros.pipeline import StereoPipeline
-from lrcr_ros.data.resize import ground_truth_at
 
 PAIRS = "sceneflow_ft3d_TRAIN_A_0000_0006:2,sceneflow_ft3d_A0032_0006:2,sceneflow_ft3d_dmbdemo_4:2.5"
 

@@ -176,3 +176,31 @@ def test_fastdds_large_images_reports_each_pair(tmp_path):
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert (result["answered"], result["pairs"], result["publisher"], result["node"]) == (2, 2, "auto", "auto")
     assert len(result["ms"]) == 2 and result["node_transport"][0].startswith("Fast DDS profile ")
+
+
+def test_edge_median_sweep_reproduces_the_pipelines_filter_and_prints_each_setting(tmp_path):
+    import importlib.util
+
+    from pairs_fixture import write_pair
+
+    from lrcr_ros.data.pairs import PairFolder
+    from lrcr_ros.pipeline import StereoPipeline
+
+    write_pair(tmp_path / "mb_pair", 1)
+    write_pair(tmp_path / "sceneflow_pair", 2)
+    script = ROOT / "scripts" / "edge_median_sweep.py"
+    proc = subprocess.run([sys.executable, str(script), "--root", str(tmp_path), "--settings", "7:1:0.05,3:1:0.1",
+                           "--threads", "1"], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = [line for line in proc.stdout.splitlines() if line.startswith("| ") and "---" not in line]
+    assert rows[0].startswith("| radius, edge px, sigma_i | geo | middlebury / sceneflow")
+    assert [r.split(" | ")[0] for r in rows[1:]] == ["| none", "| 7, 1, 0.05", "| 3, 1, 0.1"]
+    # the shipped setting applied to default's output with the filter off is default's own output
+    spec = importlib.util.spec_from_file_location("edge_median_sweep", script)
+    sweep = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sweep)
+    sample = PairFolder(tmp_path)[0]
+    disp, guide = sweep.unfiltered("default", sample.left, sample.right, 32)
+    shipped = StereoPipeline.from_model("default", max_disparity=32)(sample.left, sample.right, right_view=False)
+    np.testing.assert_array_equal(sweep.edge_median(disp, guide, (7, 1.0, 0.05)), shipped.disparity)
+    assert not np.array_equal(disp, shipped.disparity)
