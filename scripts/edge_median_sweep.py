@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 import torch
 
+from lrcr_ros.data.datasets import Motorcycle
 from lrcr_ros.data.pairs import PairFolder
 from lrcr_ros.eval.metrics import bad_pixel_rate
 from lrcr_ros.eval.pairs import geometric_mean, headline_error
@@ -72,10 +73,8 @@ def sweep_pairs(root: str, model: str, settings: list) -> dict:
 
 def sweep_motorcycle(model: str, settings: list) -> dict:
     """{setting or None: (bad-1, bad-2, ms at 640x480)} on the Motorcycle pair."""
-    from skimage import data
-
-    left, right, gt = data.stereo_motorcycle()
-    valid = np.isfinite(gt) & (gt > 0)
+    sample = Motorcycle()[0]
+    left, right, gt, valid = sample.left, sample.right, sample.disparity, sample.valid
     disp, guide = unfiltered(model, left, right, 80)
     small = [cv2.resize(im, (640, 480), interpolation=cv2.INTER_AREA) for im in (left, right)]
     disp_small, guide_small = unfiltered(model, *small, 128)

@@ -21,6 +21,8 @@ import cv2
 import numpy as np
 import torch
 
+from lrcr_ros.data.datasets import Motorcycle
+from lrcr_ros.data.pairs import pair_range
 from lrcr_ros.data.resize import ground_truth_at
 from lrcr_ros.eval.metrics import disparity_metrics
 from lrcr_ros.eval.sgbm import sgbm_disparity
@@ -29,14 +31,11 @@ from lrcr_ros.pipeline import StereoPipeline
 
 def motorcycle_at(width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The Motorcycle pair at ``width`` x ``height`` and its ground truth (NaN unknown) in that size's pixels."""
-    import skimage.data
-
-    left, right, gt = skimage.data.stereo_motorcycle()
-    factor = width / left.shape[1]
-    known = np.isfinite(gt)
-    truth, valid = ground_truth_at(np.where(known, gt, 0), known, (height, width), factor)
+    sample = Motorcycle()[0]
+    factor = width / sample.left.shape[1]
+    truth, valid = ground_truth_at(sample.disparity, sample.valid, (height, width), factor)
     resize = lambda im: cv2.resize(im, (width, height), interpolation=cv2.INTER_AREA)  # noqa: E731
-    return resize(left), resize(right), np.where(valid, truth, np.nan)
+    return resize(sample.left), resize(sample.right), np.where(valid, truth, np.nan)
 
 
 def timed(pipe: StereoPipeline, left: np.ndarray, right: np.ndarray, runs: int) -> tuple[object, float]:
@@ -67,7 +66,7 @@ def main() -> None:
             width, height = (int(v) for v in size.split("x"))
             left, right, gt = motorcycle_at(width, height)
             valid = np.isfinite(gt)
-            reach = int(np.ceil((np.nanmax(gt) + 8.0) / 16.0) * 16)
+            reach = pair_range(float(np.nanmax(gt)), width)
             row = {"size": size, "max_disparity": reach}
             for label, model in models.items():
                 pipe = StereoPipeline.from_model(model, max_disparity=reach)

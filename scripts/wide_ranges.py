@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 import torch
 
+from lrcr_ros.data.datasets import Motorcycle
 from lrcr_ros.data.pairs import PairFolder, pair_range
 from lrcr_ros.data.resize import ground_truth_at
 from lrcr_ros.eval.pairs import headline_error
@@ -79,11 +80,8 @@ def main() -> None:
                 row[f"{model}@{d}"] = run_model(model, d, left, right, domain, truth, valid)
         print(json.dumps(row), flush=True)
     if args.motorcycle_ranges:
-        import skimage.data
-
-        left, right, gt = skimage.data.stereo_motorcycle()
-        valid = np.isfinite(gt)
-        truth = np.where(valid, gt, 0).astype(np.float32)
+        sample = Motorcycle()[0]
+        left, right, truth, valid = sample.left, sample.right, sample.disparity, sample.valid
         for d in (int(v) for v in args.motorcycle_ranges.split(",")):
             row = {"pair": "motorcycle", "range": d,
                    "sgbm": round(headline_error("middlebury", sgbm_disparity(left, right, d), truth, valid), 2)}
