@@ -284,7 +284,7 @@ class StereoPipeline:
         size = tuple(guides[0].shape)
         timings: dict[str, float] = {"preprocess": _ms(t0)}
         steps = self.steps if steps is None else int(steps)
-        vol_l, vol_r, context, work_guides = self._volumes(tl, tr, timings, self._takes_context(steps))
+        vol_l, vol_r, context, work_guides = self._volumes(tl, tr, timings, self._runs_volume_lrcr(steps))
         raw_steps, steps_run = self._disparity_steps(vol_l, vol_r, steps, keep_steps, work_guides, right_view,
                                                      timings, context)
         t = time.perf_counter()
@@ -300,16 +300,16 @@ class StereoPipeline:
         return StereoResult(disp, disp_r if right_view else None, att, att_r if right_view else None, kept,
                             steps_run, timings, self.name, self.working_scale)
 
-    def _takes_context(self, steps: int) -> bool:
-        """Whether a pair run with ``steps`` runs the volume's LRCR with an image context from the features
-        (coarse-to-fine presets without a working-resolution LRCR, at steps > 0)."""
-        lrcr = self.model.lrcr
-        return steps > 0 and self.model.fine is None and lrcr is not None and bool(lrcr.cfg.context_channels)
+    def _runs_volume_lrcr(self, steps: int) -> bool:
+        """Whether a pair run with ``steps`` runs the volume's LRCR (steps > 0 without a working-resolution
+        LRCR, which runs the coarse chain at steps 0)."""
+        return steps > 0 and self.model.fine is None
 
-    def _volumes(self, tl: Tensor, tr: Tensor, timings: dict[str, float], context: bool = False
+    def _volumes(self, tl: Tensor, tr: Tensor, timings: dict[str, float], volume_lrcr: bool = False
                  ) -> tuple[Tensor, Tensor, Context, tuple[np.ndarray, np.ndarray]]:
-        """Working-resolution images -> both views' (aggregated) cost volumes, the LRCR's image context when
-        ``context`` (else (None, None)) and both images in [0, 1]; each stage's milliseconds into ``timings``.
+        """Working-resolution images -> both views' (aggregated) cost volumes, the image context of the
+        volume's LRCR when ``volume_lrcr`` and it takes one (else (None, None)) and both images in [0, 1];
+        each stage's milliseconds into ``timings``.
 
         The features are dropped once the volumes (and the context pooled from them) exist, and each raw volume
         once its aggregate does (:meth:`StereoModel.aggregate_in_place`): at wide ranges the volumes are most
@@ -320,12 +320,10 @@ class StereoPipeline:
         t = time.perf_counter()
         volumes = list(self.model.volumes_from_features(feats))
         timings["cost_volume"] = _ms(t)
-        if context:
-            t = time.perf_counter()
-            pooled = self.model.lrcr_context(feats)
+        t = time.perf_counter()
+        pooled = self.model.lrcr_context(feats) if volume_lrcr else (None, None)
+        if pooled[0] is not None:
             timings["context"] = _ms(t)
-        else:
-            pooled = (None, None)
         del feats
         if self.model.aggregates:
             t = time.perf_counter()
