@@ -37,10 +37,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .errors import InputError
+
 if TYPE_CHECKING:
     import torch
-
-from .errors import InputError
 
 ALLOCATOR_ENV = "LRCR_ROS_ALLOCATOR"
 ALLOCATOR_CHOICES = ("keep", "system")
@@ -201,11 +201,6 @@ def volume_buffer(shape: tuple[int, ...]) -> "torch.Tensor":
     import torch
 
     return torch.empty(shape, dtype=torch.float32)
-
-
-def volume_pool() -> VolumePool:
-    """The process's pool (used inside :func:`pooled_volumes` under ``keep`` only)."""
-    return _state.pool
 
 
 def trims() -> int:
