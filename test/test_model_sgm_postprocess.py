@@ -135,9 +135,18 @@ def test_the_compiled_weighted_median_is_the_sorting_reference():
     disp[:, 30:] = np.round(disp[:, 30:] / 4)  # many equal values
     guide = rng.random((40, 60)).astype(np.float32)
     mask = rng.random((40, 60)) < 0.3
-    for radius, s_int, s_space in ((1, 0.5, 1.0), (4, 0.05, 4.0), (13, 0.05, 13.0)):
+    # sigma_intensity 0.0005: k (guide range) / 2 = 1000 would overflow the product form, so the weights take
+    # the exponential directly
+    for radius, s_int, s_space in ((1, 0.5, 1.0), (4, 0.05, 4.0), (13, 0.05, 13.0), (3, 0.0005, 3.0)):
         expected = weighted_median_fill_torch(disp, mask, guide, radius, s_int, s_space)
         np.testing.assert_array_equal(weighted_median_fill(disp, mask, guide, radius, s_int, s_space), expected)
+    # windows of one value, and of two values (each bucket search ends at the range's ends)
+    flat = np.full((20, 20), 5.0, np.float32)
+    assert (weighted_median_fill(flat, mask[:20, :20], guide[:20, :20], 3, 0.05, 3.0) == 5.0).all()
+    step = np.where(np.arange(20) < 10, 2.0, 9.0).astype(np.float32)[None].repeat(20, 0)
+    for s_int in (0.05, 1.0):
+        np.testing.assert_array_equal(weighted_median_fill(step, mask[:20, :20], guide[:20, :20], 3, s_int, 3.0),
+                                      weighted_median_fill_torch(step, mask[:20, :20], guide[:20, :20], 3, s_int, 3.0))
     one = np.array([[1.0, 7.0, 3.0]], np.float32)
     assert weighted_median_fill_torch(one, np.array([[False, True, False]]), np.array([[0.0, 0.0, 1.0]], np.float32),
                                       1, 0.5, 1.0).tolist() == [[1.0, 7.0, 3.0]]
