@@ -42,8 +42,8 @@
     #   full_res_step: false      # true in fast
     #   median: true
     #   bilateral: true
-    #   weighted_median: false    # true in default, at depth edges only:
-    #   weighted_median_edge: 0.0 # 0..16 px; 1.0 in default: only pixels whose 3x3 disparity range exceeds it
+    #   weighted_median: false    # true in default and fast, at depth edges only:
+    #   weighted_median_edge: 0.0 # 0..16 px; 1.0 in default and fast: only pixels whose 3x3 disparity range exceeds it
     points2_attention_threshold: 0.5
 
     diagnostics_period: 1.0     # seconds between /diagnostics messages

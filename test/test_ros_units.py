@@ -256,7 +256,7 @@ def test_param_specs_check_ranges_and_choices():
     assert default["postprocess.weighted_median"].default is True  # at depth edges only:
     edge = default["postprocess.weighted_median_edge"]
     assert edge.default == 1.0 and edge.live
-    assert fast["postprocess.weighted_median"].default is False
+    assert fast["postprocess.weighted_median"].default is True and fast["postprocess.weighted_median_edge"].default == 1.0
     assert edge.check(-0.5) is not None and edge.check(0.0) is None  # 0: every pixel
     assert live["postprocess.lr_check"].default is True and live["postprocess.lr_threshold"].default == 2.0
     assert live["postprocess.lr_threshold"].check(0.0) is not None

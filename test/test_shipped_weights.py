@@ -92,7 +92,7 @@ PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method"
 # range and scale): default at 3/4 (trained at 1/2), fast at 3/8 with the LRCR pooled by 4; both at up to full
 # resolution for images smaller than 640x480 (trained at one scale)
 SMALL_IMAGES = {"max_scale": 1.0, "reference_size": [640, 480]}
-# default's input-resolution weighted median at depth edges (fast leaves it off)
+# default's input-resolution weighted median at depth edges (fast inherits it)
 EDGE_MEDIAN = {"weighted_median": True, "weighted_median_edge": 1.0, "weighted_median_radius": 7,
                "weighted_median_sigma_intensity": 0.05, "weighted_median_sigma_space": 7.0}
 SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resolve_model("lrcr_coarse").postprocess,
@@ -104,7 +104,7 @@ SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resol
                                        "postprocess": {**resolve_model("default").postprocess,
                                                        "full_res_step": True, "full_res_radius": 4,
                                                        "full_res_window": 4, "full_res_p1": 0.4,
-                                                       "full_res_p2": 4.0, "weighted_median": False}})}
+                                                       "full_res_p2": 4.0}})}
 # default's ablations (the working-resolution LRCR's variants, each with its own fine_lrcr weights): default's
 # differences, their own fine_lrcr block
 SHARED_WEIGHTS.update({f"default_{v}": ("default", {**SHARED_WEIGHTS["default"][1],

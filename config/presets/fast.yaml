@@ -9,10 +9,9 @@ name: fast
 description: "fast: the coarse-to-fine LRCR (default's weights file) over 3/8-resolution costs, with a full-resolution sub-pixel step"
 scale: 0.375
 coarse_lrcr: {levels: 32, min_pool: 4}
-# no weighted median at depth edges (default's): radius 3 would buy 1.3 % on realdev for 15 ms at 640x480, radius 7
-# 3.5 % for 69 ms, and the budget is 0.3 s (research.md, "2026-12-22 (9)"); postprocess.weighted_median turns it on
-postprocess: {full_res_step: true, full_res_radius: 4, full_res_window: 4, full_res_p1: 0.4, full_res_p2: 4.0,
-              weighted_median: false}
+# default's weighted median at depth edges (radius 7, inherited) ends the chain: -3.5 % on realdev for about 30 ms
+# at 640x480 (research.md, "2026-12-22 (10)")
+postprocess: {full_res_step: true, full_res_radius: 4, full_res_window: 4, full_res_p1: 0.4, full_res_p2: 4.0}
 fine_lrcr: null
 # small_images (default's, inherited): images with fewer pixels than 640x480 at a larger scale, up to full
 # resolution, the working pixels of a 640x480 image at 3/8

@@ -127,7 +127,7 @@ def live_params(steps: int, postprocess: dict[str, Any]) -> tuple[ParamSpec, ...
                   "guided by the image (after median and bilateral)", live=True),
         ParamSpec("postprocess.weighted_median_edge", float(postprocess["weighted_median_edge"]), "with "
                   "weighted_median, filter only the pixels whose 3x3 disparity range exceeds this (px; 0: every "
-                  "pixel; 1 in default)", live=True, float_range=(0.0, 16.0)),
+                  "pixel; 1 in default and fast)", live=True, float_range=(0.0, 16.0)),
         ParamSpec("points2_attention_threshold", 0.5, "points whose attention is above this are left out of "
                   "points2", live=True, float_range=(0.0, 1.0)),
     )
