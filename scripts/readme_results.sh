@@ -29,6 +29,14 @@ $PY -m lrcr_ros evaluate --dataset pairs --root "$REALDEV" --model default --mod
     --output "$OUT/pairs"
 $PY -m lrcr_ros evaluate --dataset motorcycle --rows mccnn_wta --model default --model fast --threads 2 \
     --output "$OUT/motorcycle"
+# accurate (default's chain at the input resolution): realdev, Motorcycle, and its 640x480 latency and ranges
+$PY -m lrcr_ros evaluate --dataset pairs --root "$REALDEV" --rows --model accurate --threads 2 \
+    --output "$OUT/pairs_accurate"
+$PY -m lrcr_ros evaluate --dataset motorcycle --rows --model accurate --threads 2 --output "$OUT/motorcycle_accurate"
+$PY -m lrcr_ros benchmark --presets accurate --sizes 640x480 --runs 9 --budget-s 30 --threads 2 --cold-start none \
+    --no-scaling --output "$OUT/benchmark_accurate"
+$PY -m lrcr_ros benchmark --presets accurate --sizes 640x480 --runs 3 --threads 2 --disparity-preset accurate \
+    --disparities 128,256,384,512 --max-steps 1 --cold-start none --output "$OUT/benchmark_accurate_ranges"
 # default's refinement against its three ablations (config/presets/default_{wo_atten,wo_comp,nonrecurrent}.yaml,
 # trained by scripts/train_fine_ablations.sh the same way): Motorcycle (held out) and realdev (in-sample)
 $PY -m lrcr_ros evaluate --dataset motorcycle --rows --model default --model default_wo_atten \

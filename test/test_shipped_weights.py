@@ -105,6 +105,8 @@ SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resol
                                                        "full_res_step": True, "full_res_radius": 4,
                                                        "full_res_window": 4, "full_res_p1": 0.4,
                                                        "full_res_p2": 4.0}})}
+# accurate: default's pipeline at the input resolution
+SHARED_WEIGHTS["accurate"] = ("default", {**SHARED_WEIGHTS["default"][1], "scale": 1.0})
 # default's ablations (the working-resolution LRCR's variants, each with its own fine_lrcr weights): default's
 # differences, their own fine_lrcr block
 SHARED_WEIGHTS.update({f"default_{v}": ("default", {**SHARED_WEIGHTS["default"][1],
