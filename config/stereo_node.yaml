@@ -4,7 +4,8 @@
 # "/**" applies to the node whatever its name and namespace (launch files may rename it).
 /**:
   ros__parameters:
-    # model: a preset name (default, fast, mccnn_wta, ...), a preset .yaml file or a .pt checkpoint
+    # model: a preset name (default; fast: about 0.3 s a VGA pair; accurate: about 1.7 s; mccnn_wta, ...), a preset
+    # .yaml file or a .pt checkpoint
     model: default
     device: cpu                 # cpu, cuda or cuda:N
     max_disparity: 0            # 16..512 input px; 0: the model's range (default, fast and WTA presets take any range)
