@@ -99,12 +99,14 @@ SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resol
                                                                          "attention_fill": 0.5, **EDGE_MEDIAN},
                                           "fine_lrcr": resolve_model("default").fine_lrcr,
                                           "small_images": SMALL_IMAGES}),
-                  "fast": ("default", {"scale": 0.375, "coarse_lrcr": {"levels": 32, "min_pool": 4},
+                  "fast": ("default", {"scale": 0.45, "coarse_lrcr": {"levels": 32, "min_pool": 4},
                                        "small_images": SMALL_IMAGES,
                                        "postprocess": {**resolve_model("default").postprocess,
-                                                       "full_res_step": True, "full_res_radius": 4,
+                                                       "full_res_step": False, "full_res_radius": 4,
                                                        "full_res_window": 4, "full_res_p1": 0.4,
                                                        "full_res_p2": 4.0}})}
+# LRCR settings a preset runs differently from the weights it ships with (fast: two of the coarse LRCR's steps)
+LRCR_DIFFERENCES = {"fast": {"steps": 2}}
 # accurate: default's pipeline at the input resolution
 SHARED_WEIGHTS["accurate"] = ("default", {**SHARED_WEIGHTS["default"][1], "scale": 1.0})
 # default's ablations (the working-resolution LRCR's variants, each with its own fine_lrcr weights): default's
@@ -118,7 +120,8 @@ def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
     """``--model lrcr_ros/weights/X.pt`` runs the pipeline and LRCR settings its weights were trained with, and
     the preset that ships them the same but for the differences declared in :data:`SHARED_WEIGHTS` (``default``
     and ``fast`` run coarse.pt at other scales than its training's 1/2, and refill where its attention exceeds
-    0.5; ``default`` and its ablations add their working-resolution LRCR)."""
+    0.5; ``default`` and its ablations add their working-resolution LRCR) and :data:`LRCR_DIFFERENCES` (``fast``
+    runs two of its LRCR's five steps)."""
     checked = 0
     for name in preset_names():
         preset = resolve_model(name)
@@ -131,7 +134,7 @@ def test_a_bare_checkpoint_runs_the_pipeline_of_the_preset_that_ships_it():
             assert resolve_model(owner).weights == preset.weights, name
             expected.update(differences)
         assert {k: getattr(preset, k) for k in PIPELINE_KEYS} == expected, name
-        assert all(bare.lrcr.get(k) == v for k, v in preset.lrcr.items()), name
+        assert all({**bare.lrcr, **LRCR_DIFFERENCES.get(name, {})}.get(k) == v for k, v in preset.lrcr.items()), name
         checked += 1
     assert checked >= 4
 

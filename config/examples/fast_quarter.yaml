@@ -4,3 +4,6 @@ name: fast_quarter
 description: "fast at quarter resolution, the LRCR pooled by 2"
 scale: 0.25
 coarse_lrcr: {levels: 32, min_pool: 2}
+# fast's chain as it was when these were measured: T = 5 and the full-resolution step
+lrcr: {steps: 5}
+postprocess: {full_res_step: true}

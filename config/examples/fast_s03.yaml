@@ -5,3 +5,6 @@ name: fast_s03
 description: "fast at 0.3 resolution, the LRCR pooled by 2"
 scale: 0.3
 coarse_lrcr: {levels: 32, min_pool: 2}
+# fast's chain as it was when these were measured: T = 5 and the full-resolution step
+lrcr: {steps: 5}
+postprocess: {full_res_step: true}
