@@ -40,7 +40,7 @@
     #   lr_fill: background       # or weighted_median
     #   attention_fill: 0.0       # 0..0.99, 0 off; 0.5 in default and fast: attention above it is refilled too
     #   error_refill: 0.0         # 0..0.99, 0 off: the LRCR's output refilled where its learned error map exceeds it
-    #   full_res_step: false      # off in the shipped presets (fast ran it until the seventh session)
+    #   full_res_step: false      # true in fast
     #   median: true
     #   bilateral: true
     #   weighted_median: false    # true in default and fast, at depth edges only:

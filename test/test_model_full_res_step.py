@@ -146,11 +146,11 @@ def test_bad_arguments_are_one_clear_error() -> None:
         PostProcessConfig(full_res_p1=-0.1)
 
 
-def test_the_step_switched_on_in_fast_sharpens_a_sub_pixel_shift(tmp_path) -> None:
-    """``fast``'s chain at 3/8 (the scale it ran the step at until the seventh session) with ``full_res_step``
-    switched on, live, on a pair shifted by 9.4 px: the step is timed, and the error of the published disparity
-    falls with it (the shipped presets leave it off). The pair is small, so the scale is held (``small_images``
-    would run it at full resolution, where the step has less to mend)."""
+def test_the_fast_preset_runs_the_step_and_it_sharpens_a_sub_pixel_shift(tmp_path) -> None:
+    """``fast``'s chain held at 3/8 (where the coarse disparity is further off than at fast's 0.45) on a pair
+    shifted by 9.4 px: the step (fast's settings: +-2 px, 7x7 ZNCC, no SGM) is timed, and the error of the
+    published disparity falls with it (the default's pipeline leaves it off). The pair is small, so the scale is
+    held (``small_images`` would run it at full resolution, where the step has less to mend)."""
     from lrcr_ros.pipeline import StereoPipeline
 
     true_d = 9.4
@@ -160,10 +160,9 @@ def test_the_step_switched_on_in_fast_sharpens_a_sub_pixel_shift(tmp_path) -> No
     held = tmp_path / "fast_held.yaml"
     held.write_text("extends: fast\nsmall_images: null\nscale: 0.375\n")
     pipe = StereoPipeline.from_model(str(held), max_disparity=32)
-    assert not pipe.postprocess.full_res_step
-    off = pipe(left, right, channel_order="gray", right_view=False)
-    pipe.set_postprocess(full_res_step=True)
     on = pipe(left, right, channel_order="gray", right_view=False)
+    pipe.set_postprocess(full_res_step=False)
+    off = pipe(left, right, channel_order="gray", right_view=False)
     assert "full_res_step" in on.timings and "full_res_step" not in off.timings
     err_on = float(np.mean(np.abs(on.disparity[16:-16, 48:-16] - true_d)))
     err_off = float(np.mean(np.abs(off.disparity[16:-16, 48:-16] - true_d)))

@@ -250,7 +250,7 @@ def test_param_specs_check_ranges_and_choices():
     from lrcr_ros.presets import resolve_model
 
     fast = {s.name: s for s in live_params(5, PostProcessConfig.from_dict(resolve_model("fast").postprocess).to_dict())}
-    assert fast["postprocess.full_res_step"].default is False  # off in fast since the seventh session
+    assert fast["postprocess.full_res_step"].default is True
     default = {s.name: s for s in live_params(4, PostProcessConfig.from_dict(
         resolve_model("default").postprocess).to_dict())}
     assert default["postprocess.weighted_median"].default is True  # at depth edges only:

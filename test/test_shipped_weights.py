@@ -102,9 +102,9 @@ SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resol
                   "fast": ("default", {"scale": 0.45, "coarse_lrcr": {"levels": 32, "min_pool": 4},
                                        "small_images": SMALL_IMAGES,
                                        "postprocess": {**resolve_model("default").postprocess,
-                                                       "full_res_step": False, "full_res_radius": 4,
-                                                       "full_res_window": 4, "full_res_p1": 0.4,
-                                                       "full_res_p2": 4.0}})}
+                                                       "full_res_step": True, "full_res_radius": 2,
+                                                       "full_res_window": 3, "full_res_p1": 0.0,
+                                                       "full_res_p2": 0.0}})}
 # LRCR settings a preset runs differently from the weights it ships with (fast: two of the coarse LRCR's steps)
 LRCR_DIFFERENCES = {"fast": {"steps": 2}}
 # accurate: default's pipeline at the input resolution

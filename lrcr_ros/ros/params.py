@@ -119,7 +119,7 @@ def live_params(steps: int, postprocess: dict[str, Any]) -> tuple[ParamSpec, ...
                   "LRCR, refill the pixels whose learned error map exceeds this (0: off)", live=True,
                   float_range=(0.0, 0.99)),
         ParamSpec("postprocess.full_res_step", bool(postprocess["full_res_step"]), "full-resolution sub-pixel "
-                  "step after upsampling (ZNCC of the input images near the disparity; off in the shipped presets)", live=True),
+                  "step after upsampling (ZNCC of the input images near the disparity; on in fast)", live=True),
         ParamSpec("postprocess.median", bool(postprocess["median"]), "5x5 median filter", live=True),
         ParamSpec("postprocess.bilateral", bool(postprocess["bilateral"]), "joint bilateral filter guided by the "
                   "image", live=True),
