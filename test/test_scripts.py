@@ -204,3 +204,35 @@ def test_edge_median_sweep_reproduces_the_pipelines_filter_and_prints_each_setti
     shipped = StereoPipeline.from_model("default", max_disparity=32)(sample.left, sample.right, right_view=False)
     np.testing.assert_array_equal(sweep.edge_median(disp, guide, (7, 1.0, 0.05)), shipped.disparity)
     assert not np.array_equal(disp, shipped.disparity)
+
+
+def test_full_res_refiner_probe_starts_at_defaults_output_and_scores_each_report(tmp_path):
+    import re
+
+    import yaml
+    from pairs_fixture import write_pair
+
+    from lrcr_ros.data.pairs import PairFolder
+    from lrcr_ros.eval.pairs import headline_error
+    from lrcr_ros.pipeline import StereoPipeline
+
+    root = tmp_path / "pairs"
+    write_pair(root / "mb_pair", 1)
+    write_pair(root / "sceneflow_pair", 2)
+    config = tmp_path / "probe.yaml"
+    config.write_text(yaml.safe_dump({"data": {"real_pairs": {"names": ["mb_pair"]}},
+                                      "validation_pairs": {"names": ["sceneflow_pair"]}}))
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "full_res_refiner_probe.py"), "--root", str(root),
+                           "--config", str(config), "--variant", "plain", "--channels", "4", "--iterations", "4",
+                           "--crop", "32", "--report-every", "2", "--threads", "1", "--cache", str(tmp_path / "c")],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    reports = re.findall(r"^iteration (\d+) .*validation ([\d.]+) .*Motorcycle bad-2 ([\d.]+)", proc.stdout, re.M)
+    assert [int(r[0]) for r in reports] == [0, 2, 4]
+    # iteration 0 is default's own output (the last convolution starts at zero)
+    sample = PairFolder(root)[1]
+    assert sample.name == "sceneflow_pair"
+    pred = StereoPipeline.from_model("default", max_disparity=int(sample.max_disparity))(
+        sample.left, sample.right).disparity
+    assert float(reports[0][1]) == round(headline_error("sceneflow", pred, sample.disparity, sample.valid), 3)
+    assert re.search(r"^training pairs: [\d.]+ before, [\d.]+ after$", proc.stdout, re.M)
