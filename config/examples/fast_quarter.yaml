@@ -4,6 +4,7 @@ name: fast_quarter
 description: "fast at quarter resolution, the LRCR pooled by 2"
 scale: 0.25
 coarse_lrcr: {levels: 32, min_pool: 2}
-# fast's chain as it was when these were measured: T = 5 and the full-resolution step
+# fast's chain as it was when these were measured: T = 5 and the full-resolution step at +-4 px, 9x9 windows,
+# SGM over the offsets (fast's step since the seventh session is +-2 px without SGM)
 lrcr: {steps: 5}
-postprocess: {full_res_step: true}
+postprocess: {full_res_step: true, full_res_radius: 4, full_res_window: 4, full_res_p1: 0.4, full_res_p2: 4.0}
