@@ -2,6 +2,7 @@
 compiled SGM."""
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -115,6 +116,25 @@ def test_compiled_sgm_equals_the_torch_recurrence(shape) -> None:
         ref = sgm_aggregate_torch(cost, cfg, guide)
         assert torch.allclose(sgm_aggregate_compiled(cost, cfg, guide), ref, atol=1e-5)
         assert torch.allclose(sgm_aggregate(cost, cfg, guide), ref, atol=1e-5)
+
+
+@pytest.mark.parametrize("shape", [(5, 37, 150), (3, 20, 70), (9, 6, 129), (1, 5, 7), (2, 1, 1), (4, 3, 64)])
+def test_the_plane_sgm_equals_the_torch_recurrence(shape) -> None:
+    """The full-resolution step's kernel on (K, H, W) planes: several column bands (the last one partial, or
+    exactly one band of 64), single rows and columns, a single level; penalties edge-aware and constant."""
+    from lrcr_ros.model.sgm import edge_penalties, sgm_aggregate_planes
+
+    rng = np.random.default_rng(sum(shape))
+    cost = rng.random(shape, dtype=np.float32)
+    guide = torch.from_numpy(rng.normal(size=(1, 1, *shape[1:])).astype(np.float32))
+    for cfg in (SGMConfig(enabled=True, p1=0.3, p2=2.0, gradient_scale=0.25), SGMConfig(enabled=True, p1=0.0, p2=1.0)):
+        ref = sgm_aggregate_torch(torch.from_numpy(cost)[None], cfg, guide)[0].numpy()
+        pen_x, pen_y = edge_penalties(guide, cfg, (1, *shape[1:]))
+        got = sgm_aggregate_planes(cost, pen_x[0].numpy(), pen_y[0].numpy(), cfg.p1)
+        assert got.shape == shape and got.dtype == np.float32
+        np.testing.assert_allclose(got, ref, atol=1e-5)
+    with pytest.raises(ValueError, match="p1"):
+        sgm_aggregate_planes(cost, pen_x[0].numpy(), pen_y[0].numpy(), -0.1)
 
 
 def test_a_model_at_another_range_shares_its_weights_and_pools_more() -> None:

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 import torch
 
-from .sgm import SGMConfig, sgm_aggregate
+from .sgm import SGMConfig, edge_penalties, sgm_aggregate, sgm_aggregate_planes
 
 try:
     import numba
@@ -156,12 +156,17 @@ def _zncc_offsets(target, source, disparity, offsets, window, sign, mean_t, var_
 def aggregate_offsets(costs: np.ndarray, guide: np.ndarray, p1: float, p2: float, gradient_scale: float
                       ) -> np.ndarray:
     """Four-path semi-global aggregation of (K, H, W) offset costs, guided by ``guide`` (H, W; standardised
-    inside, so ``gradient_scale`` is in units of its standard deviation)."""
+    inside, so ``gradient_scale`` is in units of its standard deviation). Compiled on the planes as they are
+    (:func:`.sgm.sgm_aggregate_planes`; 8 against 19 ms through the volume kernel's transposes at 640x480 and
+    K = 5 here)."""
     g = guide.astype(np.float32)
     g = (g - float(g.mean())) / max(float(g.std()), 1e-6)
     cfg = SGMConfig(enabled=True, p1=p1, p2=p2, gradient_scale=gradient_scale)
-    agg = sgm_aggregate(torch.from_numpy(costs)[None], cfg, torch.from_numpy(g)[None, None])
-    return np.ascontiguousarray(agg[0].numpy())
+    guide_t = torch.from_numpy(g)[None, None]
+    if numba is None:  # pragma: no cover - numba is a pinned requirement
+        return np.ascontiguousarray(sgm_aggregate(torch.from_numpy(costs)[None], cfg, guide_t)[0].numpy())
+    pen_x, pen_y = edge_penalties(guide_t, cfg, (1, *costs.shape[1:]))
+    return sgm_aggregate_planes(costs, pen_x[0].numpy(), pen_y[0].numpy(), p1)
 
 
 def full_res_subpixel(disparity: np.ndarray, target: np.ndarray, source: np.ndarray, radius: int = 3,

@@ -200,6 +200,122 @@ def _four_paths(cost, pen_x, pen_y, p1, total):  # pragma: no cover - runs compi
         _column_band_compiled(cost[n], pen_y[n], total[n], p1, k * band, min(w, k * band + band))
 
 
+def sgm_aggregate_planes(cost: np.ndarray, pen_x: np.ndarray, pen_y: np.ndarray, p1: float) -> np.ndarray:
+    """:func:`sgm_aggregate_compiled` for one image whose few levels are planes: ``cost`` (K, H, W) float32,
+    ``pen_x`` / ``pen_y`` (H, W) the P2 of stepping between x - 1 and x / between rows (as
+    :func:`edge_penalties`) -> the mean over the four paths, (K, H, W). No transposes: the horizontal paths walk
+    each row with the K planes as K streams, the vertical ones advance bands of columns row by row, one plane
+    after the other (loops over contiguous runs of columns). The same recurrence and order of additions as
+    :func:`_four_paths`; for the full-resolution step's few offsets (lrcr_ros/model/full_res_step.py)."""
+    if numba is None:
+        raise RuntimeError("numba is not installed")
+    if p1 < 0:
+        raise ValueError("p1 must be >= 0")  # the kernels take min(prev(d-1), prev(d+1)) + p1 at the ends too
+    cost = np.ascontiguousarray(cost, dtype=np.float32)
+    total = np.empty_like(cost)
+    _plane_paths_compiled(cost, np.ascontiguousarray(pen_x, dtype=np.float32),
+                          np.ascontiguousarray(pen_y, dtype=np.float32), np.float32(p1), total,
+                          numba.get_num_threads())
+    return total
+
+
+def _plane_rows(cost, pen_x, p1, total):  # pragma: no cover - runs compiled
+    """The left-to-right (assigned) and right-to-left (added) paths of every row of (K, H, W) planes."""
+    k_num, h, w = cost.shape
+    for y in numba.prange(h):
+        prev = np.empty(k_num, np.float32)
+        cur = np.empty(k_num, np.float32)
+        for direction in range(2):
+            x = 0 if direction == 0 else w - 1
+            pmin = np.float32(np.inf)
+            for k in range(k_num):
+                v = cost[k, y, x]
+                prev[k] = v
+                pmin = min(pmin, v)
+                if direction == 0:
+                    total[k, y, x] = v
+                else:
+                    total[k, y, x] += v
+            for _ in range(w - 1):
+                p2 = pen_x[y, x + 1] if direction == 0 else pen_x[y, x]
+                x = x + 1 if direction == 0 else x - 1
+                jump = pmin + p2
+                new_min = np.float32(np.inf)
+                for k in range(k_num):
+                    # at the ends prev(d -+ 1) is prev(d) itself, which p1 >= 0 never makes smaller
+                    near = min(prev[max(k - 1, 0)], prev[min(k + 1, k_num - 1)]) + p1
+                    v = cost[k, y, x] + min(min(prev[k], jump), near) - pmin
+                    cur[k] = v
+                    new_min = min(new_min, v)
+                    if direction == 0:
+                        total[k, y, x] = v
+                    else:
+                        total[k, y, x] += v
+                prev, cur = cur, prev
+                pmin = new_min
+
+
+def _plane_column_band(cost, pen_y, p1, total, x0, x1):  # pragma: no cover - runs compiled
+    """The top-down (added) and bottom-up (added, then the four paths' sum times 1/4) paths of the columns
+    ``x0 .. x1 - 1`` of (K, H, W) planes, row by row; every inner loop runs over the band's columns."""
+    k_num, h, _ = cost.shape
+    n = x1 - x0
+    prev = np.empty((k_num, n), np.float32)
+    cur = np.empty((k_num, n), np.float32)
+    pmin = np.empty(n, np.float32)
+    new_min = np.empty(n, np.float32)
+    jump = np.empty(n, np.float32)
+    quarter = np.float32(0.25)
+    for direction in range(2):
+        y = 0 if direction == 0 else h - 1
+        pmin[:] = np.inf
+        for k in range(k_num):
+            src, dst, first = cost[k, y, x0:x1], total[k, y, x0:x1], prev[k]
+            for j in range(n):
+                first[j] = src[j]
+                pmin[j] = min(pmin[j], src[j])
+            if direction == 0:
+                for j in range(n):
+                    dst[j] += src[j]
+            else:
+                for j in range(n):
+                    dst[j] = (dst[j] + src[j]) * quarter
+        for _ in range(h - 1):
+            pen = pen_y[y + 1 if direction == 0 else y, x0:x1]
+            y = y + 1 if direction == 0 else y - 1
+            for j in range(n):
+                jump[j] = pmin[j] + pen[j]
+                new_min[j] = np.inf
+            for k in range(k_num):
+                same, below, above = prev[k], prev[max(k - 1, 0)], prev[min(k + 1, k_num - 1)]
+                src, out = cost[k, y, x0:x1], cur[k]
+                for j in range(n):
+                    out[j] = src[j] + min(min(same[j], jump[j]), min(below[j], above[j]) + p1) - pmin[j]
+                for j in range(n):
+                    new_min[j] = min(new_min[j], out[j])
+                dst = total[k, y, x0:x1]
+                if direction == 0:
+                    for j in range(n):
+                        dst[j] += out[j]
+                else:
+                    for j in range(n):
+                        dst[j] = (dst[j] + out[j]) * quarter
+            prev, cur = cur, prev
+            pmin[:] = new_min
+
+
+def _plane_paths(cost, pen_x, pen_y, p1, total, threads):  # pragma: no cover - runs compiled
+    """The four paths over (K, H, W) planes into ``total``: rows in parallel, then one band of columns per
+    thread of ``threads``, at least 64 columns wide (the longer a band's inner loops, the faster: 1.9 against
+    2.8 ms for bands of 64 at 640x480, K = 5, two threads)."""
+    _plane_rows_compiled(cost, pen_x, p1, total)
+    w = cost.shape[2]
+    band = max(64, -(-w // max(threads, 1)))
+    n_bands = -(-w // band)
+    for b in numba.prange(n_bands):
+        _plane_column_band_compiled(cost, pen_y, p1, total, b * band, min(w, b * band + band))
+
+
 # compiled lazily on the first call; module-level functions (no closures), so numba's on-disk cache is reused by
 # the next process instead of compiling again (seconds at every start)
 if numba is not None:
@@ -208,6 +324,9 @@ if numba is not None:
     _scan_line_compiled = numba.njit(fastmath=True, cache=True)(_scan_line)
     _column_band_compiled = numba.njit(fastmath=True, cache=True)(_column_band)
     _four_paths_compiled = numba.njit(parallel=True, fastmath=True, cache=True)(_four_paths)
+    _plane_rows_compiled = numba.njit(parallel=True, fastmath=True, cache=True)(_plane_rows)
+    _plane_column_band_compiled = numba.njit(fastmath=True, cache=True)(_plane_column_band)
+    _plane_paths_compiled = numba.njit(parallel=True, fastmath=True, cache=True)(_plane_paths)
 
 
 def _sgm_kernel():
