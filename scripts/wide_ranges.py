@@ -9,6 +9,7 @@ domain's: Middlebury bad-2, Scene Flow bad-1, in the enlarged pair's pixels) and
 
 ``--motorcycle-ranges 80,256,512`` then runs the Motorcycle pair (741x500, disparities up to about 70, never
 trained or chosen on) at each of those ranges: what a generous range costs where the scene does not need it.
+``--pairs ""`` runs the Motorcycle ranges alone.
 
     .venv/bin/python scripts/wide_ranges.py [--pairs sceneflow_ft3d_TRAIN_A_0000_0006:2,...] [--root DIR]
         [--motorcycle-ranges 80,128,256,320,400,512]
@@ -63,9 +64,9 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
-    wanted = [(item.split(":")[0], float(item.split(":")[1])) for item in args.pairs.split(",")]
-    folder = PairFolder(args.root, [name for name, _ in wanted])
-    index = {folder.entries[i].name: i for i in range(len(folder))}
+    wanted = [(item.split(":")[0], float(item.split(":")[1])) for item in args.pairs.split(",") if item]
+    folder = PairFolder(args.root, [name for name, _ in wanted]) if wanted else None
+    index = {folder.entries[i].name: i for i in range(len(folder))} if folder is not None else {}
     for name, factor in wanted:
         i = index[name]
         domain = folder.domain(i)
