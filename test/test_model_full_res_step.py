@@ -102,6 +102,21 @@ def test_the_compiled_costs_match_the_opencv_reference() -> None:
     assert np.allclose(zncc_costs(right, left, disp, offsets, 2, "right"), expected, atol=2e-3)
 
 
+def test_the_compiled_costs_do_not_depend_on_the_bands_of_rows() -> None:
+    """Jobs of (offset, band of rows), each band computed with a halo of ``window`` rows: the same costs for any
+    number of bands, also more bands than rows."""
+    if full_res_step._zncc_compiled is None:
+        pytest.skip("numba is not installed")
+    left, right = shifted_pair(5.5, 11, 40)
+    disp = (np.random.default_rng(4).random(left.shape) * 4 + 3).astype(np.float32)
+    offsets = np.arange(-2, 3, dtype=np.float32)
+    mean_t, var_t = full_res_step.box_moments(left, 3)
+    runs = [full_res_step._zncc_compiled(left, right, disp, offsets, 3, np.float32(-1.0), mean_t, var_t, bands)
+            for bands in (1, 2, 3, 16)]
+    for got in runs[1:]:
+        np.testing.assert_allclose(got, runs[0], atol=1e-6)
+
+
 def test_the_compiled_selection_matches_its_plain_python_source() -> None:
     if full_res_step._select_compiled is None:
         pytest.skip("numba is not installed")

@@ -85,8 +85,11 @@ def zncc_costs(target: np.ndarray, source: np.ndarray, disparity: np.ndarray, of
     offs = np.ascontiguousarray(offsets, dtype=np.float32)
     if _zncc_compiled is not None:
         mean_t, var_t = box_moments(t, window)
+        # two bands of rows when the offsets alone do not share evenly between the threads
+        threads = numba.get_num_threads()
+        bands = 1 if offs.shape[0] % threads == 0 else 2
         return _zncc_compiled(t, np.ascontiguousarray(source, dtype=np.float32), disp, offs, window,
-                              np.float32(view_sign(view)), mean_t, var_t)
+                              np.float32(view_sign(view)), mean_t, var_t, bands)
     matcher = ZnccMatcher(t, source, window, view)
     return np.stack([matcher.cost(disp + off) for off in offs])
 
@@ -116,15 +119,26 @@ def _box_mean_replicated(a, window, out):  # pragma: no cover - runs compiled
             acc[x] += enter[x] - leave[x]
 
 
-def _zncc_offsets(target, source, disparity, offsets, window, sign, mean_t, var_t):  # pragma: no cover
-    """:meth:`ZnccMatcher.cost` for every offset, in parallel over the offsets (runs compiled)."""
+def _zncc_offsets(target, source, disparity, offsets, window, sign, mean_t, var_t, bands):  # pragma: no cover
+    """:meth:`ZnccMatcher.cost` for every offset, in parallel over (offset, band of rows) jobs: each of ``bands``
+    bands computes its rows from its rows plus ``window`` more on each side (runs compiled). Jobs of a few
+    offsets alone leave a thread idle: 5 offsets on 2 threads are 3 offsets' time, 10 jobs are 5."""
     h, w = target.shape
-    out = np.empty((offsets.shape[0], h, w), np.float32)
-    for k in numba.prange(offsets.shape[0]):
-        warped = np.empty((h, w), np.float32)
-        squared = np.empty((h, w), np.float32)
-        product = np.empty((h, w), np.float32)
-        for y in range(h):
+    k_num = offsets.shape[0]
+    out = np.empty((k_num, h, w), np.float32)
+    rows = -(-h // bands)
+    for job in numba.prange(k_num * bands):
+        k, band = job // bands, job % bands
+        y0, y1 = band * rows, min(h, band * rows + rows)
+        if y0 >= y1:
+            continue
+        a, b = max(0, y0 - window), min(h, y1 + window)  # the band and its halo (replicated only at the image's edges)
+        n = b - a
+        warped = np.empty((n, w), np.float32)
+        squared = np.empty((n, w), np.float32)
+        product = np.empty((n, w), np.float32)
+        for i in range(n):
+            y = a + i
             for x in range(w):
                 xs = x + sign * (disparity[y, x] + offsets[k])
                 if xs >= w - 1:
@@ -135,20 +149,21 @@ def _zncc_offsets(target, source, disparity, offsets, window, sign, mean_t, var_
                     v = source[y, x0] * (1.0 - frac) + source[y, x0 + 1] * frac
                 else:  # left of the image, or not a number (a hole): the border, never an index from NaN
                     v = source[y, 0]
-                warped[y, x] = v
-                squared[y, x] = v * v
-                product[y, x] = v * target[y, x]
-        mean_w = np.empty((h, w), np.float32)
-        mean_sq = np.empty((h, w), np.float32)
-        mean_tw = np.empty((h, w), np.float32)
+                warped[i, x] = v
+                squared[i, x] = v * v
+                product[i, x] = v * target[y, x]
+        mean_w = np.empty((n, w), np.float32)
+        mean_sq = np.empty((n, w), np.float32)
+        mean_tw = np.empty((n, w), np.float32)
         _box_mean_compiled(warped, window, mean_w)
         _box_mean_compiled(squared, window, mean_sq)
         _box_mean_compiled(product, window, mean_tw)
-        for y in range(h):
+        for y in range(y0, y1):
+            i = y - a
             for x in range(w):
-                m = mean_w[y, x]
-                var_w = max(mean_sq[y, x] - m * m, 0.0)
-                cov = mean_tw[y, x] - mean_t[y, x] * m
+                m = mean_w[i, x]
+                var_w = max(mean_sq[i, x] - m * m, 0.0)
+                cov = mean_tw[i, x] - mean_t[y, x] * m
                 out[k, y, x] = 1.0 - cov / np.sqrt(max(var_t[y, x] * var_w, 1e-12))
     return out
 
@@ -197,7 +212,7 @@ def select_offsets(costs: np.ndarray, disparity: np.ndarray, radius: int, left_v
     best offset is at an end or a candidate leaves the other image."""
     k_num, h, w = costs.shape
     out = np.empty((h, w), np.float32)
-    for y in range(h):
+    for y in _prange(h):
         for x in range(w):
             d = disparity[y, x]
             if not np.isfinite(d):  # a hole stays a hole
@@ -221,6 +236,8 @@ def select_offsets(costs: np.ndarray, disparity: np.ndarray, radius: int, left_v
     return out
 
 
+_prange = numba.prange if numba is not None else range  # the selection's rows: parallel where compiled
+
 # compiled on first use and cached on disk like the SGM kernels (numba is a pinned requirement; without it the
 # costs take OpenCV's path and the selection runs in plain Python, which is correct but slow)
 # fast-math without its no-NaN / no-inf assumptions: a hole's NaN must compare as NaN, never become an index
@@ -228,6 +245,6 @@ _FAST_BUT_NAN_SAFE = {"nsz", "arcp", "contract", "afn", "reassoc"}
 if numba is not None:
     _box_mean_compiled = numba.njit(fastmath=_FAST_BUT_NAN_SAFE, cache=True)(_box_mean_replicated)
     _zncc_compiled = numba.njit(parallel=True, fastmath=_FAST_BUT_NAN_SAFE, cache=True)(_zncc_offsets)
-    _select_compiled = numba.njit(fastmath=_FAST_BUT_NAN_SAFE, cache=True)(select_offsets)
+    _select_compiled = numba.njit(parallel=True, fastmath=_FAST_BUT_NAN_SAFE, cache=True)(select_offsets)
 else:  # pragma: no cover
     _zncc_compiled = _select_compiled = None
