@@ -16,6 +16,8 @@ suppresses the isolated wrong minima of a small ZNCC window.
 """
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 import torch
@@ -85,9 +87,9 @@ def zncc_costs(target: np.ndarray, source: np.ndarray, disparity: np.ndarray, of
     offs = np.ascontiguousarray(offsets, dtype=np.float32)
     if _zncc_compiled is not None:
         mean_t, var_t = box_moments(t, window)
-        # two bands of rows when the offsets alone do not share evenly between the threads
+        # bands of rows so that the (offset, band) jobs share evenly between the threads (2 for 5 offsets on 2)
         threads = numba.get_num_threads()
-        bands = 1 if offs.shape[0] % threads == 0 else 2
+        bands = threads // math.gcd(max(offs.shape[0], 1), threads)
         return _zncc_compiled(t, np.ascontiguousarray(source, dtype=np.float32), disp, offs, window,
                               np.float32(view_sign(view)), mean_t, var_t, bands)
     matcher = ZnccMatcher(t, source, window, view)
