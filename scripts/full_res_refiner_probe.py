@@ -39,8 +39,8 @@ from torch import nn
 from lrcr_ros.data.datasets import Motorcycle
 from lrcr_ros.data.pairs import PairFolder
 from lrcr_ros.eval.metrics import bad_pixel_rate, epe
-from lrcr_ros.eval.pairs import geometric_mean, headline_error
-from lrcr_ros.model.full_res_step import zncc_costs
+from lrcr_ros.eval.pairs import PairsRow, headline_error
+from lrcr_ros.model.full_res_step import sample_along_rows, zncc_costs
 from lrcr_ros.pipeline import StereoPipeline, to_gray
 
 VARIANTS = ("plain", "soft", "balanced", "edges")
@@ -71,13 +71,10 @@ def refiner_inputs(z: dict) -> tuple[np.ndarray, np.ndarray]:
     d = np.nan_to_num(z["d"]).astype(np.float32)
     dr = np.nan_to_num(z["dr"]).astype(np.float32)
     gl, gr = z["gl"].astype(np.float32), z["gr"].astype(np.float32)
-    h, w = d.shape
     mean, std = gl.mean(), max(float(gl.std()), 1e-3)
     il, ir = (gl - mean) / std, (gr - mean) / std
-    xs = np.arange(w, dtype=np.float32)[None] - d
-    ys = np.ascontiguousarray(np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)))
-    warped = cv2.remap(ir, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    partner = cv2.remap(dr, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    xs = np.arange(d.shape[1], dtype=np.float32)[None] - d  # where each left pixel's match lies in the right view
+    warped, partner = sample_along_rows(ir, -d), sample_along_rows(dr, -d)
     spread = cv2.dilate(d, np.ones((3, 3))) - cv2.erode(d, np.ones((3, 3)))
     maps = [il, np.clip(np.abs(il - warped), 0, 3), np.clip(partner - d, -8, 8) / 4, (xs >= 0).astype(np.float32),
             np.clip(d - cv2.blur(d, (9, 9)), -8, 8) / 4, np.clip(spread / 4, 0, 2)]
@@ -158,11 +155,10 @@ def main() -> None:
                       if t["domain"] == "motorcycle" else headline_error(t["domain"], pred, gt, v))
         return out
 
+    domains = {n: t["domain"] for n, t in data.items()}
+
     def geo(errors: dict[str, object]) -> float:
-        by: dict[str, list[float]] = {}
-        for n, e in errors.items():
-            by.setdefault(data[n]["domain"], []).append(float(e))  # type: ignore[arg-type]
-        return geometric_mean([float(np.mean(v)) for v in by.values()])
+        return PairsRow("refined", errors=errors).domain_geometric_mean(domains)  # type: ignore[arg-type]
 
     def report(it: int, seconds: float) -> None:
         ev, (b2, b1, ep) = score(val), score(["motorcycle"])["motorcycle"]  # type: ignore[misc]
