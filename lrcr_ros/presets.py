@@ -159,6 +159,15 @@ class Preset:
             raise InputError(f"preset {self.name!r} has no weights file")
         return resolve_weights_path(self.weights, self._source_dir)
 
+    def cost_weights_path(self) -> Path | None:
+        """The tower checkpoint ``cost_network.weights`` names (resolved as :meth:`weights_path`), or None
+        when it is ``pretrained`` (the mccnn wheel's) or absent (the cost network's weights come from
+        ``weights``' checkpoint, or are trained)."""
+        name = self.cost_network.get("weights")
+        if name in (None, "", "pretrained"):
+            return None
+        return resolve_weights_path(str(name), self._source_dir)
+
     def fine_weights_path(self) -> Path | None:
         """The checkpoint ``fine_lrcr.weights`` names (resolved as :meth:`weights_path`), or None."""
         name = self.fine_lrcr.get("weights")

@@ -162,8 +162,8 @@ def test_bad_arguments_are_one_clear_error() -> None:
 
 
 def test_the_fast_preset_runs_the_step_and_it_sharpens_a_sub_pixel_shift(tmp_path) -> None:
-    """``fast``'s chain held at 3/8 (where the coarse disparity is further off than at fast's 0.45) on a pair
-    shifted by 9.4 px: the step (fast's settings: +-2 px, 7x7 ZNCC, no SGM) is timed, and the error of the
+    """``fast``'s chain held at 3/8 (where the coarse disparity is further off than at fast's 0.5) on a pair
+    shifted by 9.4 px: the step (fast's settings: +-2 px, 7x7 ZNCC, SGM over the offsets) is timed, and the error of the
     published disparity falls with it (the default's pipeline leaves it off). The pair is small, so the scale is
     held (``small_images`` would run it at full resolution, where the step has less to mend)."""
     from lrcr_ros.pipeline import StereoPipeline

@@ -21,7 +21,7 @@ def test_extends_merges_mappings_key_by_key_and_replaces_the_rest(tmp_path: Path
     assert p.coarse_lrcr == {} and p.aggregation == base.aggregation  # null: back to the default
     # the shipped presets that extend others resolve to complete presets
     fast, default = resolve_model("fast"), resolve_model("default")
-    assert fast.weights == default.weights and fast.scale == 0.45 and fast.lrcr == {**default.lrcr, "steps": 2}
+    assert fast.weights == default.weights and fast.scale == 0.5 and fast.lrcr == {**default.lrcr, "steps": 2}
     assert default.scale == 0.75 and fast.coarse_lrcr == {"levels": 32, "min_pool": 4}
 
 
@@ -84,14 +84,14 @@ def test_small_images_run_at_the_scale_that_gives_them_the_reference_working_pix
     assert fast.small_images == default.small_images  # inherited
     assert default.scale_for(480, 640) == 0.75 and default.at_size(480, 640) is default
     for h, w in ((500, 741), (375, 1242), (450, 600), (2000, 2000)):
-        assert default.scale_for(h, w) == 0.75 and fast.scale_for(h, w) == 0.45
+        assert default.scale_for(h, w) == 0.75 and fast.scale_for(h, w) == 0.5
     # 384x512 has 0.64 of VGA's pixels: 0.75 / 0.8 = 0.9375 exactly; 240x320 would want 1.5, capped at 1
     assert default.scale_for(384, 512) == 0.9375 and default.scale_for(240, 320) == 1.0
-    assert fast.scale_for(240, 320) == 0.875 and fast.scale_for(288, 384) == 0.75
+    assert fast.scale_for(240, 320) == 1.0 and fast.scale_for(288, 384) == 0.8125
     # never more working pixels than the reference's: a size just under VGA rounds down to scale
     for h, w in ((384, 512), (288, 384), (470, 630), (375, 450)):
         s = fast.scale_for(h, w)
-        assert (h * s) * (w * s) <= 480 * 0.45 * 640 * 0.45 + 1e-6 and (s == 0.45 or s in {k / 16 for k in range(8, 17)})
+        assert (h * s) * (w * s) <= 480 * 0.5 * 640 * 0.5 + 1e-6 and (s == 0.5 or s in {k / 16 for k in range(8, 17)})
     sized = default.at_size(240, 320)
     assert sized.scale == 1.0 and sized.num_disparities == 128 and default.num_disparities == 96
     assert sized.to_dict() | {"scale": 0} == default.to_dict() | {"scale": 0}

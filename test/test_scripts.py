@@ -29,7 +29,7 @@ def test_small_images_reports_each_model_shipped_and_held_at_its_scale():
     assert [r["size"] for r in rows] == ["128x86", "96x64"]
     for row in rows:
         assert (row["default"]["working_scale"], row["default held"]["working_scale"]) == (1.0, 0.75)
-        assert (row["fast"]["working_scale"], row["fast held"]["working_scale"]) == (1.0, 0.45)
+        assert (row["fast"]["working_scale"], row["fast held"]["working_scale"]) == (1.0, 0.5)
         assert all(0 <= row[k]["bad2"] <= 100 for k in ("default", "default held", "fast", "fast held", "sgbm"))
 
 
@@ -137,8 +137,8 @@ def test_wide_ranges_runs_a_pair_enlarged_past_256_at_its_range_and_at_256_and_m
     reach = row["range"]  # the enlarged truth's largest + 8, rounded up to 16 (nearest-neighbour enlarging)
     assert 256 < reach <= np.ceil((np.nanmax(gt) * factor + 8) / 16) * 16
     assert row["size"] == "1152x576" and row["domain"] == "middlebury"
-    assert row["fast@256"]["working_scale"] == 0.45
-    assert row[f"fast@{reach}"]["working_scale"] == 0.45  # every range at the preset's scale
+    assert row["fast@256"]["working_scale"] == 0.5
+    assert row[f"fast@{reach}"]["working_scale"] == 0.5  # every range at the preset's scale
     assert all(0 <= row[k] <= 100 for k in ("sgbm@256", f"sgbm@{reach}"))
     assert motorcycle["pair"] == "motorcycle" and motorcycle["range"] == 96
     assert 0 < motorcycle["fast"]["error"] < 30 and 0 < motorcycle["sgbm"] < 30  # Motorcycle bad-2: about 9-12

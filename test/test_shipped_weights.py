@@ -81,15 +81,23 @@ def test_each_checkpoint_embeds_the_preset_its_committed_config_trains(path: Pat
     (the base preset's pipeline with the run's LRCR settings), so a change to the base preset shows up here."""
     _, config = shipped_and_committed_config(path)
     cfg = load_train_config(config)
-    expected = (fine_training_preset(cfg) if cfg.stage == "fine_lrcr" else training_preset(cfg)).to_dict()
-    stored = Preset.from_dict(read_checkpoint(path)["preset"]).to_dict()  # keys added since: their defaults
+    ckpt = read_checkpoint(path)
+    if cfg.stage == "distil_tower":  # a tower: the WTA baseline on it (lrcr_ros/train/distil.py)
+        from lrcr_ros.train.distil import DistilConfig, student_net, student_preset
+
+        hidden = DistilConfig.from_dict(cfg.distil).hidden_channels
+        expected = Preset.from_dict(student_preset(student_net(hidden))).to_dict()
+    else:
+        expected = (fine_training_preset(cfg) if cfg.stage == "fine_lrcr" else training_preset(cfg)).to_dict()
+    stored = Preset.from_dict(ckpt["preset"]).to_dict()  # keys added since: their defaults
     assert stored == expected, config.name
 
 
 PIPELINE_KEYS = ("cost_network", "cost_head", "max_disparity", "scale", "method", "postprocess", "aggregation",
                  "cross_aggregation", "coarse_lrcr", "fine_lrcr", "pad_borders", "small_images")
 # presets that run their weights at another working resolution than they were trained at (the LRCR takes any
-# range and scale): default at 3/4 (trained at 1/2), fast at 3/8 with the LRCR pooled by 4; both at up to full
+# range and scale): default at 3/4 (trained at 1/2), fast at 1/2 with the LRCR pooled by 4 and a distilled
+# tower in place of the one the LRCR trained on; both at up to full
 # resolution for images smaller than 640x480 (trained at one scale)
 SMALL_IMAGES = {"max_scale": 1.0, "reference_size": [640, 480]}
 # default's input-resolution weighted median at depth edges (fast inherits it)
@@ -99,12 +107,15 @@ SHARED_WEIGHTS = {"default": ("default", {"scale": 0.75, "postprocess": {**resol
                                                                          "attention_fill": 0.5, **EDGE_MEDIAN},
                                           "fine_lrcr": resolve_model("default").fine_lrcr,
                                           "small_images": SMALL_IMAGES}),
-                  "fast": ("default", {"scale": 0.45, "coarse_lrcr": {"levels": 32, "min_pool": 4},
+                  "fast": ("default", {"scale": 0.5, "coarse_lrcr": {"levels": 32, "min_pool": 4},
                                        "small_images": SMALL_IMAGES,
+                                       # the distilled tower (weights/mccnn_fast_h32.pt) in place of the wheel's
+                                       "cost_network": {"kind": "mccnn_fast", "weights": "mccnn_fast_h32.pt",
+                                                        "hidden_channels": 32},
                                        "postprocess": {**resolve_model("default").postprocess,
                                                        "full_res_step": True, "full_res_radius": 2,
-                                                       "full_res_window": 3, "full_res_p1": 0.0,
-                                                       "full_res_p2": 0.0}})}
+                                                       "full_res_window": 3, "full_res_p1": 0.4,
+                                                       "full_res_p2": 4.0}})}
 # LRCR settings a preset runs differently from the weights it ships with (fast: two of the coarse LRCR's steps)
 LRCR_DIFFERENCES = {"fast": {"steps": 2}}
 # accurate: default's pipeline at the input resolution

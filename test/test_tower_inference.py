@@ -133,16 +133,19 @@ def test_int8_names_and_devices():
 
 
 @needs_int8
-def test_the_shipped_ranges_are_what_the_calibration_gives_and_skip_it(monkeypatch):
+@pytest.mark.parametrize("preset", ["default", "fast"])
+def test_the_shipped_ranges_are_what_the_calibration_gives_and_skip_it(monkeypatch, preset: str):
     """lrcr_ros/weights/int8_calibration.json (scripts/int8_calibration.py) holds the default calibration of
-    the pretrained MC-CNN tower; with it, the int8 copy is built without calibrating, and computes the same."""
+    the shipped towers (``default``'s: the pretrained MC-CNN; ``fast``'s: the distilled one); with it, the int8
+    copy is built without calibrating, and computes the same."""
     from lrcr_ros.model import tower_inference
-    from lrcr_ros.model.cost_net import load_pretrained_mccnn
+    from lrcr_ros.model.stereo_model import load_stereo_model
+    from lrcr_ros.presets import resolve_model
 
-    tower = load_pretrained_mccnn("mccnn_fast").features_net.eval()
+    tower = load_stereo_model(resolve_model(preset)).cost_net.features_net.eval()
     key = tower_inference.weights_fingerprint(tower)
     shipped = tower_inference.shipped_calibrations()[key]
-    assert "default" in shipped["presets"] and "fast" in shipped["presets"]
+    assert preset in shipped["presets"]
     fresh = tower_inference.activation_ranges(quantize_tower(tower, calibration_images()))
     for (s_scale, s_zp), (f_scale, f_zp) in zip([shipped["input"], *shipped["layers"]],
                                                [fresh["input"], *fresh["layers"]]):

@@ -277,7 +277,11 @@ def test_every_committed_training_config_loads(path: Path):
     from lrcr_ros.train.lrcr_trainer import training_preset
 
     cfg = load_train_config(path)
-    if cfg.stage == "fine_lrcr":
+    if cfg.stage == "distil_tower":
+        from lrcr_ros.train.distil import DistilConfig
+
+        assert DistilConfig.from_dict(cfg.distil).hidden_channels >= 1
+    elif cfg.stage == "fine_lrcr":
         from lrcr_ros.train.fine_trainer import fine_config, fine_training_preset
 
         assert fine_config(fine_training_preset(cfg)).steps == cfg.steps

@@ -1,5 +1,7 @@
 # fast as it shipped until 2026-12-17: quarter resolution, the LRCR pooled by 2. README, "Presets".
 extends: fast
+# the wheel's MC-CNN tower, which they were measured with (fast runs a distilled one since the ninth session)
+cost_network: {weights: pretrained, hidden_channels: 0}
 name: fast_quarter
 description: "fast at quarter resolution, the LRCR pooled by 2"
 scale: 0.25

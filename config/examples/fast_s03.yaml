@@ -1,6 +1,8 @@
 # fast's chain and weights at 0.3 of the input resolution, the LRCR pooled by 2 (the LRCR's share of the time
 # grows: README, "Presets").
 extends: fast
+# the wheel's MC-CNN tower, which they were measured with (fast runs a distilled one since the ninth session)
+cost_network: {weights: pretrained, hidden_channels: 0}
 name: fast_s03
 description: "fast at 0.3 resolution, the LRCR pooled by 2"
 scale: 0.3

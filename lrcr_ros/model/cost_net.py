@@ -24,6 +24,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from ..errors import InputError
 from .precision import LowPrecisionCopy, bfloat16_bits
 from .tower_inference import FastFloatTower, is_plain_tower
 
@@ -72,13 +73,20 @@ class ConstantHighwayFeatures(nn.Module):
 
 
 class MCCNNFeatures(nn.Module):
-    """MC-CNN feature tower: 5 unpadded 3x3 convs; key layout ``conv_blocks.{0,2,4,6,8}`` as in the mccnn wheel."""
+    """MC-CNN feature tower: 5 unpadded 3x3 convs; key layout ``conv_blocks.{0,2,4,6,8}`` as in the mccnn wheel.
 
-    def __init__(self, channels: int = 64, relu_last: bool = False, in_channels: int = 1) -> None:
+    ``hidden_channels`` (default ``channels``) narrows the first four convolutions only: the features keep
+    ``channels`` dimensions, so a narrow tower distilled from the wheel's (lrcr_ros/train/distil.py) drops
+    into what was trained on the wide one's features.
+    """
+
+    def __init__(self, channels: int = 64, relu_last: bool = False, in_channels: int = 1,
+                 hidden_channels: int | None = None) -> None:
         super().__init__()
+        hidden = hidden_channels or channels
         layers: list[nn.Module] = []
         for i in range(5):
-            layers.append(nn.Conv2d(in_channels if i == 0 else channels, channels, 3))
+            layers.append(nn.Conv2d(in_channels if i == 0 else hidden, channels if i == 4 else hidden, 3))
             if i < 4 or relu_last:
                 layers.append(nn.ReLU())
         self.conv_blocks = nn.Sequential(*layers)
@@ -130,14 +138,26 @@ class CostNetSpec:
 
     kind: str = "mccnn_fast"  # mccnn_fast | mccnn_accurate | highway_fast | highway_hybrid
     channels: int = 64
+    hidden_channels: int = 0  # MC-CNN layouts: width of the first four convolutions (0: ``channels``)
     blocks_per_stage: int = 1
     hybrid_hidden: int = 384
     hybrid_layers: int = 3
 
     @staticmethod
     def from_dict(d: dict) -> "CostNetSpec":
-        known = {k: d[k] for k in ("kind", "channels", "blocks_per_stage", "hybrid_hidden", "hybrid_layers") if k in d}
-        return CostNetSpec(**known)
+        names = ("kind", "channels", "hidden_channels", "blocks_per_stage", "hybrid_hidden", "hybrid_layers")
+        unknown = sorted(set(d) - set(names))
+        if unknown:
+            raise InputError(f"unknown cost_network settings: {', '.join(unknown)} (known: weights, "
+                             f"{', '.join(names)})")
+        known = {k: d[k] for k in names if k in d}
+        spec = CostNetSpec(**known)
+        if spec.hidden_channels and spec.kind not in MCCNN_CHANNELS:
+            raise InputError(f"cost_network.hidden_channels applies to the MC-CNN layouts, not {spec.kind!r}")
+        if int(spec.channels) < 1 or int(spec.hidden_channels) < 0:
+            raise InputError(f"cost_network channels must be >= 1 and hidden_channels >= 0, not "
+                             f"{spec.channels!r} and {spec.hidden_channels!r}")
+        return spec
 
 
 KINDS = ("mccnn_fast", "mccnn_accurate", "highway_fast", "highway_hybrid")
@@ -156,10 +176,11 @@ class MatchingCostNet(nn.Module):
         if spec.kind not in KINDS:
             raise ValueError(f"unknown cost network kind {spec.kind!r}; expected one of {', '.join(KINDS)}")
         self.spec = spec
+        hidden = spec.hidden_channels or None
         if spec.kind == "mccnn_fast":
-            self.features_net: nn.Module = MCCNNFeatures(spec.channels, relu_last=False)
+            self.features_net: nn.Module = MCCNNFeatures(spec.channels, relu_last=False, hidden_channels=hidden)
         elif spec.kind == "mccnn_accurate":
-            self.features_net = MCCNNFeatures(spec.channels, relu_last=True)
+            self.features_net = MCCNNFeatures(spec.channels, relu_last=True, hidden_channels=hidden)
         else:
             self.features_net = ConstantHighwayFeatures(spec.channels, spec.blocks_per_stage)
         self.decision: DecisionNetwork | None = None

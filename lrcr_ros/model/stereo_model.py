@@ -24,7 +24,8 @@ from .sgm import SGMConfig, sgm_aggregate
 
 def build_cost_net(preset: Preset, load_pretrained: bool = True) -> MatchingCostNet:
     """The preset's cost network, with pretrained MC-CNN weights when it asks for them (and
-    ``load_pretrained``: a checkpoint that carries its own cost-network weights needs no mccnn wheel)."""
+    ``load_pretrained``: a checkpoint that carries its own cost-network weights needs no mccnn wheel), or with
+    the weights of the tower file ``cost_network.weights`` names (:meth:`Preset.cost_weights_path`)."""
     spec_d = dict(preset.cost_network)
     weights = spec_d.pop("weights", None)
     spec = CostNetSpec.from_dict(spec_d)
@@ -32,7 +33,23 @@ def build_cost_net(preset: Preset, load_pretrained: bool = True) -> MatchingCost
         return load_pretrained_mccnn(spec.kind)
     if weights == "pretrained":  # the layout of the pretrained weights, to be filled from a checkpoint
         spec = CostNetSpec.from_dict({**spec_d, "channels": MCCNN_CHANNELS.get(spec.kind, spec.channels)})
-    return MatchingCostNet(spec)
+    net = MatchingCostNet(spec)
+    tower = preset.cost_weights_path()
+    if tower is not None:
+        load_tower_weights(net, tower, preset)
+    return net
+
+
+def load_tower_weights(net: MatchingCostNet, path: Path, preset: Preset) -> None:
+    """Fill ``net`` strictly from the ``cost_net`` entry of the checkpoint at ``path`` (a distilled tower,
+    lrcr_ros/train/distil.py); a file that does not fit is one InputError naming it."""
+    ckpt = read_checkpoint(path)
+    if ckpt.get("cost_net") is None:
+        raise InputError(f"{path} has no cost-network weights (cost_network.weights of preset {preset.name!r})")
+    try:
+        net.load_state_dict(ckpt["cost_net"], strict=True)
+    except RuntimeError as exc:
+        raise _misfit(path, preset, exc) from None
 
 
 def coarse_config(preset: Preset) -> CoarseConfig | None:
@@ -267,6 +284,8 @@ def load_stereo_model(preset: Preset) -> StereoModel:
     else:
         path = preset.weights_path()
         ckpt = read_checkpoint(path)
+        if preset.cost_weights_path() is not None:  # the preset's own tower replaces the checkpoint's
+            ckpt = {**ckpt, "cost_net": None}
         model = StereoModel(preset, load_pretrained=ckpt.get("cost_net") is None)
         if model.lrcr is not None and ckpt.get("lrcr") is None:
             raise InputError(f"checkpoint {path} has no LRCR weights but preset {preset.name!r} needs them")

@@ -10,7 +10,7 @@ import yaml
 from ..errors import InputError
 from ..settings import apply_settings
 
-STAGES = ("cost_net", "lrcr_stage1", "lrcr_stage2", "fine_lrcr")
+STAGES = ("cost_net", "lrcr_stage1", "lrcr_stage2", "fine_lrcr", "distil_tower")
 LOSS_PIXELS = ("all", "noc")
 
 
@@ -94,6 +94,8 @@ class TrainConfig:
     # through the disparity loss, the paper)
     error_weight: float = 0.0
     error_threshold: float = 2.0
+    # stage distil_tower: lrcr_ros/train/distil.py's DistilConfig (hidden_channels, crop_width, levels, scales, ...)
+    distil: dict[str, Any] = field(default_factory=dict)
     cache_dir: str | None = "runs/cache"  # training volumes shared by runs with the same inputs (None: off)
 
     def __post_init__(self) -> None:

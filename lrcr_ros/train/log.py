@@ -43,7 +43,7 @@ def read_log(path: str | Path) -> list[dict[str, str]]:
 
 def plot_curves(csv_path: str | Path, png_path: str | Path, title: str = "") -> None:
     """Training loss (per iteration) and validation figures (per evaluation: EPE, bad-2, real pairs' headline
-    errors) against the iteration."""
+    errors; a distilled tower's similarity error and winner agreement) against the iteration."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -51,7 +51,7 @@ def plot_curves(csv_path: str | Path, png_path: str | Path, title: str = "") -> 
 
     rows = read_log(csv_path)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    for key, ax, label in (("loss", axes[0], "train loss (L1, px)"),):
+    for key, ax, label in (("loss", axes[0], "train loss"),):
         pts = [(int(r["iteration"]), float(r[key])) for r in rows if r.get(key) not in ("", None)]
         if pts:
             ax.plot(*zip(*pts), lw=0.8, label=label)
@@ -59,13 +59,14 @@ def plot_curves(csv_path: str | Path, png_path: str | Path, title: str = "") -> 
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     for key, style in (("val_epe", "-o"), ("val_bad2", "-s"), ("real_bad2", "-^"), ("real_epe", "-v"),
-                       ("pairs_geo", "-D"), ("val_geo", "-o"), ("val_geo_steps0", "--")):
+                       ("pairs_geo", "-D"), ("val_geo", "-o"), ("val_geo_steps0", "--"),
+                       ("val_similarity_mse", "-o"), ("val_winner_agreement", "-s")):
         pts = [(int(r["iteration"]), float(r[key])) for r in rows
                if r.get(key) not in ("", None) and not math.isnan(float(r[key]))]
         if pts:
             axes[1].plot(*zip(*pts), style, ms=3, label=key)
     axes[1].set_xlabel("iteration")
-    axes[1].set_ylabel("validation (EPE px / error %)")
+    axes[1].set_ylabel("validation (EPE px / error % / ...)")
     axes[1].grid(alpha=0.3)
     if axes[1].get_legend_handles_labels()[0]:
         axes[1].legend(fontsize=8)

@@ -1,5 +1,6 @@
 """``train --config config/train/X.yaml``: the cost network on patches, the LRCR's stage 1 / stage 2, or the
-working-resolution LRCR (``stage: fine_lrcr``)."""
+working-resolution LRCR (``stage: fine_lrcr``), or a narrower MC-CNN tower distilled from the wheel's
+(``stage: distil_tower``)."""
 from __future__ import annotations
 
 import argparse
@@ -29,6 +30,10 @@ def run(args: argparse.Namespace) -> int:
         from .cost_trainer import train_cost_net
 
         path = train_cost_net(cfg, progress=not args.no_progress)
+    elif cfg.stage == "distil_tower":
+        from .distil import train_distil_tower
+
+        path = train_distil_tower(cfg)
     elif cfg.stage == "fine_lrcr":
         from .fine_trainer import train_fine_lrcr
 
