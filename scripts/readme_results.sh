@@ -54,11 +54,11 @@ $PY -m lrcr_ros benchmark --presets config/examples/default_half.yaml,config/exa
 $PY -m lrcr_ros benchmark --presets config/examples/default_half.yaml --sizes 640x480 --runs 3 --threads 2 \
     --precision float32 --cold-start none --max-steps 1 --scaling-preset config/examples/default_half.yaml \
     --output "$OUT/benchmark_half_float32"
-# fast with an SGM over its full-resolution step's offsets (config/examples/fast_sgm.yaml) and the previous default
-# (config/examples/default_coarse_lrcr.yaml): realdev, Motorcycle, and fast_sgm's 640x480 latency beside fast's
+# fast's previous chain (config/examples/fast_mccnn.yaml: the wheel's tower at 0.45) and the previous default
+# (config/examples/default_coarse_lrcr.yaml): realdev, Motorcycle, and fast_mccnn's 640x480 latency beside fast's
 $PY -m lrcr_ros evaluate --dataset pairs --root "$REALDEV" --rows --threads 2 \
-    --model config/examples/fast_sgm.yaml --model config/examples/default_coarse_lrcr.yaml --output "$OUT/pairs_examples"
-$PY -m lrcr_ros evaluate --dataset motorcycle --rows --threads 2 --model config/examples/fast_sgm.yaml \
+    --model config/examples/fast_mccnn.yaml --model config/examples/default_coarse_lrcr.yaml --output "$OUT/pairs_examples"
+$PY -m lrcr_ros evaluate --dataset motorcycle --rows --threads 2 --model config/examples/fast_mccnn.yaml \
     --model config/examples/default_coarse_lrcr.yaml --output "$OUT/motorcycle_examples"
-$PY -m lrcr_ros benchmark --presets fast,config/examples/fast_sgm.yaml --sizes 640x480 --runs 9 --budget-s 20 \
-    --threads 2 --cold-start none --no-scaling --output "$OUT/benchmark_fast_sgm"
+$PY -m lrcr_ros benchmark --presets default,fast,config/examples/fast_mccnn.yaml --sizes 640x480 --runs 9 \
+    --budget-s 20 --threads 2 --cold-start none --no-scaling --output "$OUT/benchmark_fast_mccnn"
