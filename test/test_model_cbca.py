@@ -111,7 +111,7 @@ def test_off_leaves_volumes_untouched_and_bad_settings_are_refused():
 
 
 def test_model_aggregates_cross_then_semi_global():
-    preset = Preset(name="t", cost_network={"kind": "mccnn_fast", "channels": 8, "layers": 2}, method="wta",
+    preset = Preset(name="t", cost_network={"kind": "mccnn_fast", "channels": 8}, method="wta",
                     max_disparity=6, cross_aggregation={"enabled": True, "intensity": 0.3, "distance": 3},
                     aggregation={"enabled": False})
     model = StereoModel(preset)
@@ -127,7 +127,7 @@ def test_model_aggregates_cross_then_semi_global():
 def test_each_raw_volume_is_freed_once_its_aggregate_exists(monkeypatch):
     """aggregate_in_place holds three volumes at its peak, not four: the left raw volume is gone before the
     right view is aggregated (the list held the only reference), and the aggregates are sgm_aggregate's."""
-    preset = Preset(name="t", cost_network={"kind": "mccnn_fast", "channels": 8, "layers": 2}, method="wta",
+    preset = Preset(name="t", cost_network={"kind": "mccnn_fast", "channels": 8}, method="wta",
                     max_disparity=6, aggregation={"enabled": True, "p1": 0.4, "p2": 4.0, "gradient_scale": 0.5})
     model = StereoModel(preset)
     left, right = torch.rand(1, 1, 8, 12), torch.rand(1, 1, 8, 12)

@@ -43,12 +43,18 @@ def build_cost_net(preset: Preset, load_pretrained: bool = True) -> MatchingCost
 def load_tower_weights(net: MatchingCostNet, path: Path, preset: Preset) -> None:
     """Fill ``net`` strictly from the ``cost_net`` entry of the checkpoint at ``path`` (a distilled tower,
     lrcr_ros/train/distil.py); a file that does not fit is one InputError naming it."""
+    load_checkpoint_entry(net, path, "cost_net", preset)
+
+
+def load_checkpoint_entry(module: nn.Module, path: Path, entry: str, preset: Preset) -> None:
+    """Fill ``module`` strictly from the ``entry`` of the checkpoint at ``path`` that ``preset`` names: a file
+    without it, or whose weights do not fit, is one InputError naming the file."""
     ckpt = read_checkpoint(path)
-    if ckpt.get("cost_net") is None:
-        raise InputError(f"{path} has no cost-network weights (cost_network.weights of preset {preset.name!r})")
+    if ckpt.get(entry) is None:
+        raise InputError(f"checkpoint {path} has no {entry} weights but preset {preset.name!r} needs them")
     try:
-        net.load_state_dict(ckpt["cost_net"], strict=True)
-    except RuntimeError as exc:
+        module.load_state_dict(ckpt[entry], strict=True)
+    except RuntimeError as exc:  # missing/unexpected keys or shapes: say which, in one line
         raise _misfit(path, preset, exc) from None
 
 
@@ -315,10 +321,4 @@ def load_fine_lrcr(fine: FineLRCR, preset: Preset) -> None:
     path = preset.fine_weights_path()
     if path is None:
         return
-    ckpt = read_checkpoint(path)
-    if ckpt.get("fine_lrcr") is None:
-        raise InputError(f"checkpoint {path} has no fine_lrcr weights but preset {preset.name!r} needs them")
-    try:
-        fine.load_state_dict(ckpt["fine_lrcr"], strict=True)
-    except RuntimeError as exc:
-        raise _misfit(path, preset, exc) from None
+    load_checkpoint_entry(fine, path, "fine_lrcr", preset)
