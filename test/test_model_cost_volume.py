@@ -202,6 +202,27 @@ def test_one_sided_volumes_equal_the_two_sided_ones(dtype, channels_last, b, wid
                                    atol=0.05 if dtype == torch.bfloat16 else 1e-5)
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_one_sided_volumes_in_several_chunks_equal_those_in_one(dtype) -> None:
+    """Frames larger than one chunk of tile products (every real frame) read strided chunks of one buffer: the
+    values are those of a single chunk, for float32 and for bfloat16 products."""
+    from lrcr_ros.model.cost_volume import _fused_one_sided_volumes
+
+    torch.manual_seed(4)
+    width, dnum = 40, 9
+    cols = one_sided_layout(width, dnum)[1]
+    left, right = (torch.randn(1, 8, 6, cols).to(dtype).contiguous(memory_format=torch.channels_last)
+                   for _ in range(2))
+    whole = _fused_one_sided_volumes(left, right, dnum, width, max_chunk_elements=10**9)
+    whole = tuple(v.clone() for v in whole)  # the volumes live in kept buffers (lrcr_ros/runtime.py)
+    tile = one_sided_layout(width, dnum)[0]
+    per_row = (cols // tile) * 2 * tile * tile
+    for rows in (1, 4):  # 4 rows a chunk: the last of the 6 rows' chunks is a strided part of the buffer
+        chunked = _fused_one_sided_volumes(left, right, dnum, width, max_chunk_elements=rows * per_row)
+        for a, b in zip(whole, chunked):
+            assert torch.equal(a, b)
+
+
 def test_one_sided_volumes_take_the_torch_path_with_gradients_and_check_their_inputs() -> None:
     torch.manual_seed(1)
     dnum, width = 5, 20

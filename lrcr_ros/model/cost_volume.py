@@ -262,16 +262,18 @@ def _band_volumes(prod, dnum, out_l, out_r):  # pragma: no cover - runs compiled
 
 
 def _band_volumes_bf16(prod, dnum, out_l, out_r):  # pragma: no cover - runs compiled
-    """:func:`_band_volumes` for bfloat16 products given as their uint16 bit patterns (widened exactly)."""
+    """:func:`_band_volumes` for bfloat16 products given as their uint16 bit patterns (widened exactly).
+    ``prod`` may be strided (a chunk of a larger buffer: the two halves are then not adjacent), so each row
+    is read element by element, not reshaped."""
     _, rows, tiles, t, _ = prod.shape
-    n = tiles * t * t
     for y in numba.prange(rows):
-        bits = np.empty((2, n), np.uint32)
+        bits = np.empty((2, tiles, t, t), np.uint32)
         for s in range(2):
-            src = prod[s, y].reshape(n)
-            for e in range(n):
-                bits[s, e] = np.uint32(src[e]) << 16
-        _band_row_compiled(bits.view(np.float32).reshape((2, tiles, t, t)), dnum, out_l[y], out_r[y])
+            for k in range(tiles):
+                for i in range(t):
+                    for j in range(t):
+                        bits[s, k, i, j] = np.uint32(prod[s, y, k, i, j]) << 16
+        _band_row_compiled(bits.view(np.float32), dnum, out_l[y], out_r[y])
 
 
 # compiled lazily on the first call and cached on disk
