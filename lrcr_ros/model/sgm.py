@@ -212,7 +212,7 @@ def sgm_aggregate_planes(cost: np.ndarray, pen_x: np.ndarray, pen_y: np.ndarray,
     if p1 < 0:
         raise ValueError("p1 must be >= 0")  # the kernels take min(prev(d-1), prev(d+1)) + p1 at the ends too
     cost = np.ascontiguousarray(cost, dtype=np.float32)
-    total = np.empty_like(cost)
+    total = np.zeros_like(cost)  # every path adds into it
     _plane_paths_compiled(cost, np.ascontiguousarray(pen_x, dtype=np.float32),
                           np.ascontiguousarray(pen_y, dtype=np.float32), np.float32(p1), total,
                           numba.get_num_threads())
@@ -220,7 +220,8 @@ def sgm_aggregate_planes(cost: np.ndarray, pen_x: np.ndarray, pen_y: np.ndarray,
 
 
 def _plane_rows(cost, pen_x, p1, total):  # pragma: no cover - runs compiled
-    """The left-to-right (assigned) and right-to-left (added) paths of every row of (K, H, W) planes."""
+    """The left-to-right and right-to-left paths of every row of (K, H, W) planes, added into ``total``
+    (zeros on entry)."""
     k_num, h, w = cost.shape
     for y in numba.prange(h):
         prev = np.empty(k_num, np.float32)
@@ -232,10 +233,7 @@ def _plane_rows(cost, pen_x, p1, total):  # pragma: no cover - runs compiled
                 v = cost[k, y, x]
                 prev[k] = v
                 pmin = min(pmin, v)
-                if direction == 0:
-                    total[k, y, x] = v
-                else:
-                    total[k, y, x] += v
+                total[k, y, x] += v
             for _ in range(w - 1):
                 p2 = pen_x[y, x + 1] if direction == 0 else pen_x[y, x]
                 x = x + 1 if direction == 0 else x - 1
@@ -247,10 +245,7 @@ def _plane_rows(cost, pen_x, p1, total):  # pragma: no cover - runs compiled
                     v = cost[k, y, x] + min(min(prev[k], jump), near) - pmin
                     cur[k] = v
                     new_min = min(new_min, v)
-                    if direction == 0:
-                        total[k, y, x] = v
-                    else:
-                        total[k, y, x] += v
+                    total[k, y, x] += v
                 prev, cur = cur, prev
                 pmin = new_min
 
