@@ -35,15 +35,9 @@ def build_cost_net(preset: Preset, load_pretrained: bool = True) -> MatchingCost
         spec = CostNetSpec.from_dict({**spec_d, "channels": MCCNN_CHANNELS.get(spec.kind, spec.channels)})
     net = MatchingCostNet(spec)
     tower = preset.cost_weights_path()
-    if tower is not None:
-        load_tower_weights(net, tower, preset)
+    if tower is not None:  # a distilled tower (lrcr_ros/train/distil.py)
+        load_checkpoint_entry(net, tower, "cost_net", preset)
     return net
-
-
-def load_tower_weights(net: MatchingCostNet, path: Path, preset: Preset) -> None:
-    """Fill ``net`` strictly from the ``cost_net`` entry of the checkpoint at ``path`` (a distilled tower,
-    lrcr_ros/train/distil.py); a file that does not fit is one InputError naming it."""
-    load_checkpoint_entry(net, path, "cost_net", preset)
 
 
 def load_checkpoint_entry(module: nn.Module, path: Path, entry: str, preset: Preset) -> None:

@@ -184,22 +184,35 @@ def read_pairs(spec: dict) -> list[tuple[np.ndarray, np.ndarray]]:
     return [(s.left, s.right) for s in (folder[i] for i in range(len(folder)))]
 
 
+ValidationTarget = tuple[Tensor, Tensor, Tensor]  # both views at val_scale, the teacher's similarity volume
+
+
 @torch.no_grad()
-def validation(student: MatchingCostNet, teacher: MatchingCostNet, pairs: list[tuple[np.ndarray, np.ndarray]],
-               cfg: DistilConfig) -> tuple[float, float]:
-    """(mean squared similarity error, share of pixels with the teacher's winner) over ``pairs`` whole."""
-    mse, agree, count = 0.0, 0.0, 0
+def validation_targets(teacher: MatchingCostNet, pairs: list[tuple[np.ndarray, np.ndarray]],
+                       cfg: DistilConfig) -> list[ValidationTarget]:
+    """Each validation pair's views at ``cfg.val_scale`` and the teacher's similarity volume of them, computed
+    once for all the run's validations."""
+    targets = []
     for left, right in pairs:
         gl, gr = working_images(left, right, cfg.val_scale)[:2]
         a, b = torch.from_numpy(gl)[None, None], torch.from_numpy(gr)[None, None]
-        t_vol = similarity_volume(normalised_features(teacher.features_net, a),
-                                  normalised_features(teacher.features_net, b), cfg.levels)
+        targets.append((a, b, similarity_volume(normalised_features(teacher.features_net, a),
+                                                normalised_features(teacher.features_net, b), cfg.levels)))
+    return targets
+
+
+@torch.no_grad()
+def validation(student: MatchingCostNet, targets: list[ValidationTarget], cfg: DistilConfig) -> tuple[float, float]:
+    """(mean squared similarity error, share of pixels with the teacher's winner) over the validation pairs
+    whole."""
+    mse, agree, count = 0.0, 0.0, 0
+    for a, b, t_vol in targets:
         s_vol = similarity_volume(normalised_features(student.features_net, a),
                                   normalised_features(student.features_net, b), cfg.levels)
         mse += float((s_vol - t_vol).pow(2).mean())
         agree += float((s_vol.argmax(1) == t_vol.argmax(1)).float().sum())
         count += t_vol[:, 0].numel()
-    return mse / len(pairs), agree / count
+    return mse / len(targets), agree / count
 
 
 def student_preset(student: MatchingCostNet) -> dict[str, Any]:
@@ -243,10 +256,11 @@ def train_distil_tower(cfg: TrainConfig) -> Path:
         torch.set_rng_state(state["torch_rng"])
         iteration, best, seconds = int(state["iteration"]), float(state["best"]), float(state["seconds"])
         print(f"resumed at iteration {iteration} (best {best:.5f})", flush=True)
+    targets = validation_targets(teacher, val_pairs, dcfg)
     log = CSVLog(out / "log.csv", LOG_COLUMNS)
     log.drop_after(iteration)
     if iteration == 0:
-        mse, agree = validation(student, teacher, val_pairs, dcfg)
+        mse, agree = validation(student, targets, dcfg)
         log.write({"iteration": 0, "val_similarity_mse": mse, "val_winner_agreement": agree})
         print(f"pruned start: validation similarity mse {mse:.5f}, winners agree {agree:.4f}", flush=True)
     t0, losses = time.time() - seconds, []
@@ -270,7 +284,7 @@ def train_distil_tower(cfg: TrainConfig) -> Path:
         iteration += 1
         row: dict[str, Any] = {}
         if iteration % cfg.val_every_iterations == 0 or iteration == cfg.iterations:
-            mse, agree = validation(student, teacher, val_pairs, dcfg)
+            mse, agree = validation(student, targets, dcfg)
             row = {"val_similarity_mse": mse, "val_winner_agreement": agree}
             if mse < best:
                 best = mse
